@@ -1,0 +1,104 @@
+"""`patrolbot` command line: wiring only (parse, load config, start things).
+
+Each subcommand lives in its own module `patrolbot.cli.<name>` exposing
+`register(subparsers)`; the parser it adds sets `func=run(args) -> int`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import signal
+import sys
+
+from .. import __version__
+from ..errors import EXIT_INTERRUPTED, PatrolbotError
+
+SUBCOMMANDS = [
+    "sim",
+    "info",
+    "drive",
+    "run",
+    "demo",
+    "serve",
+    "replay",
+    "report",
+    "dashboard",
+    "log",
+    "bench",
+]
+
+EPILOG = """exit codes:
+  0   success
+  1   unexpected error, or a run that aborted
+  2   bad command-line usage
+  3   log recover: recovered, but some data was lost
+  69  robot, serial device, host or Zenoh endpoint unavailable
+  74  file could not be read or written
+  78  invalid configuration
+  130 interrupted (SIGINT); 143 terminated (SIGTERM)
+"""
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread on SIGTERM so that every cleanup path runs."""
+
+
+def _on_sigterm(signum, frame):  # noqa: ARG001
+    raise Terminated()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="patrolbot",
+        description="PatrolBot driver service: ARCOS driver, sliding-mode controller, emulator, telemetry.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"patrolbot {__version__}")
+    parser.add_argument(
+        "--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
+        help="logging level on stderr (default WARNING)",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in SUBCOMMANDS:
+        try:
+            mod = importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"{__name__}.{name}":
+                continue  # subcommand not built yet
+            raise
+        mod.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=getattr(logging, args.log_level), stream=sys.stderr,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not in the main thread (tests calling main())
+        pass
+    try:
+        return int(args.func(args) or 0)
+    except PatrolbotError as exc:
+        print(f"patrolbot {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except Terminated:
+        return 143
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
