@@ -19,7 +19,7 @@ def configs_dir() -> Path:
 def resolve_config(kind: str, name_or_path: str | os.PathLike[str]) -> Path:
     """A config file given as a path, or as a bare name under `configs/<kind>/NAME.yaml`."""
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists() or os.sep in str(name_or_path):
+    if p.suffix in (".yaml", ".yml", ".json5", ".json") or p.is_file() or os.sep in str(name_or_path):
         if not p.exists():
             raise ConfigError(f"{p}: file not found")
         return p

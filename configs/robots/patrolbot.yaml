@@ -1,0 +1,62 @@
+# PatrolBot (uARCS firmware, subclass patrolbot-sh): parameters for the driver and the emulator.
+# Each value names its source. "assumed" marks a value no public source gives.
+identity:
+  name: PatrolBot            # SYNC2 name (ARIA capture, arcos-protocol.md 8 vector 24)
+  robot_class: Pioneer       # SYNC2 class (AriaCoda params/patrolbot-sh.p)
+  subclass: patrolbot-sh     # SYNC2 subclass; selects this file (AriaCoda src/ArRobotTypes.cpp)
+  serial: EMU0001            # emulator serial; a real robot reports its own in CONFIG
+  firmware: EMU-1.0          # emulator firmware string (CONFIG field 48)
+
+client:                      # what ARIA keeps in params/patrolbot-sh.p
+  max_velocity_mm_s: 2200    # MaxVelocity (AriaCoda params/patrolbot-sh.p)
+  max_rot_velocity_deg_s: 500  # MaxRVelocity (same)
+  max_accel_mm_s2: 1000      # ARIA's absolute accel when no CONFIG (arcos-protocol.md 2.3 step 5)
+  max_rot_accel_deg_s2: 100  # same
+  vel2_divisor: 20           # Vel2Divisor (same)
+  angle_conv_rad: 0.0015339808  # 2*pi/4096 (arcos-protocol.md 7: server sends true 2pi/4096 units)
+  dist_conv: 1.0             # DistConvFactor
+  vel_conv: 1.0              # VelConvFactor
+  diff_conv: 0.0056          # DiffConvFactor
+  range_conv: 1.0            # RangeConvFactor
+  request_io_packets: true   # RequestIOPackets
+  request_encoder_packets: true  # false in ARIA's file; we want N_R, N_L for the paper's Fig. 3 estimator
+  switch_to_baud: 38400      # SwitchToBaudRate
+  front_bumpers: 6           # Bumpers front 6 (params file)
+  rear_bumpers: 6            # Bumpers rear 6
+  sonar_count: 16            # 16 sonar (params file)
+  ticks_mm: 134              # fallback when CONFIG reports TicksMM 0 (controller-notes.md 4, assumed)
+
+physical:                    # the paper's Table I
+  mass_kg: 46.0
+  inertia_kgm2: 2.185
+  wheel_radius_m: 0.095
+  half_track_m: 0.24         # 2L = 0.48 m (Table I; controller-notes.md E13)
+
+firmware:                    # what the emulated microcontroller runs; reported in CONFIG
+  sip_cycle_ms: 100          # SipCycle (MR-wiki; AMRISim DEFAULT_SIP_FREQ)
+  watchdog_ms: 2000          # Watchdog (AROS manual; AMRISim DEFAULT_WATCHDOG_TIME)
+  trans_vel_top_mm_s: 2200   # TransVelTop = ARIA MaxVelocity
+  rot_vel_top_deg_s: 500     # RotVelTop = ARIA MaxRVelocity
+  trans_accel_top_mm_s2: 2000  # example value (arcos-protocol.md 8 example CONFIG)
+  rot_accel_top_deg_s2: 500  # same
+  trans_vel_max_mm_s: 1500   # current TransVelMax (example CONFIG)
+  rot_vel_max_deg_s: 300     # current RotVelMax (example CONFIG)
+  trans_accel_mm_s2: 300     # 0.3 m/s^2 (AMRISim patrolbot-sh model; controller-notes.md 4)
+  trans_decel_mm_s2: 600     # 0.6 m/s^2 (same)
+  rot_accel_deg_s2: 100      # 1.74 rad/s^2 (same)
+  rot_decel_deg_s2: 100      # same
+  wheel_kp: 30.0             # per-wheel PI (assumed; ~8 Hz velocity-loop bandwidth)
+  wheel_ki: 300.0            # assumed
+  torque_limit_nm: 15.0      # per-wheel torque limit (controller-notes.md: 15 N m)
+  ticks_mm: 134              # q=4, G=20, 1000-tick encoder, 190 mm wheel (controller-notes.md 4, assumed)
+  rev_count: 16000           # ticks for a 180 deg turn (assumed)
+  battery_full_v: 13.2       # 12 V lead-acid pack, charged (assumed)
+  battery_sag_v_per_h: 0.8   # slow sag under load (assumed)
+  battery_low_v: 11.5        # low-battery alarm (assumed)
+  integration_step_ms: 2.0   # plant integration step (issue: <= 5 ms)
+  auto_baud: 2               # AutoBaud 2: ARIA switches baud (arcos-protocol.md 5.1)
+
+sources:
+  aria: "reedhedges/AriaCoda params/patrolbot-sh.p, src/ArRobotTypes.cpp (facts only)"
+  amrisim: "reedhedges/AMRISim PioneerRobotModels.world.inc (patrolbot-sh model)"
+  paper: "Solea, Filipescu, Stamatescu, Table I"
