@@ -1,0 +1,416 @@
+"""The emulated robot's physics: model (7) with per-wheel PI loops, ramps and disturbances.
+
+Pure numerics, deterministic for a given seed. Internally SI units (m, rad, s). The firmware
+(`firmware.py`) sets the motion targets; `advance(dt)` integrates fixed steps of
+`firmware.integration_step_ms` and carries the remainder. Plain floats in one loop: the
+lockstep benchmark needs a 100 ms cycle to cost well under a millisecond.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+
+from patrolbot.params import RobotParams
+
+from .scenario import Scenario, check_scenario
+
+TRANS_VEL, TRANS_MOVE = 0, 1  # translation channel: velocity or MOVE (position) mode
+ROT_VEL, ROT_HEAD = 0, 1  # rotation channel: velocity or HEAD (heading) mode
+_MOVE_DONE_M = 0.0005  # MOVE finished within 0.5 mm of the goal
+_HEAD_DONE_RAD = math.radians(0.05)
+_REST = 1e-7  # below this (m/s, rad/s) the robot is snapped to an exact rest
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """A read-only snapshot for tests and telemetry."""
+
+    t: float
+    truth: tuple[float, float, float]  # x m, y m, theta rad (unwrapped)
+    odometry: tuple[float, float, float]  # firmware odometry, nominal geometry
+    v: float  # true body speed from the wheel rotation (m/s)
+    w: float  # rad/s
+    setpoint: tuple[float, float]  # ramped (v, w) setpoints
+    wheel_speeds: tuple[float, float]  # left, right wheel angular speed rad/s
+    torques: tuple[float, float]  # left, right N m
+    stalled: tuple[bool, bool]  # left, right
+
+
+class Plant:
+    """Rigid differential-drive body (7), two PI-driven wheels, truth and odometry kept apart."""
+
+    def __init__(self, params: RobotParams, scenario: Scenario | None = None, seed: int = 0):
+        self.params = params
+        self.scenario = sc = scenario or Scenario()
+        check_scenario(sc, params.physical, sc.source or "scenario")
+        ph, fw = params.physical, params.firmware
+        self.dt = fw.integration_step_ms / 1000.0
+        self.r_nom = ph.wheel_radius_m
+        self.l_nom = ph.half_track_m
+        g = sc.geometry
+        self.r_left = ph.wheel_radius_m * (1.0 + g.left_radius_pct / 100.0)
+        self.r_right = ph.wheel_radius_m * (1.0 + g.right_radius_pct / 100.0)
+        self.l_true = ph.half_track_m * (1.0 + g.track_pct / 100.0)
+        self.kp, self.ki = fw.wheel_kp, fw.wheel_ki
+        self.torque_limit = fw.torque_limit_nm
+        self._seed = sc.seed if sc.seed is not None else seed
+        self.reset()
+
+    # ----------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Power-on: at rest at the scenario's start pose, odometry 0, default ramps."""
+        fw = self.params.firmware
+        self.t = 0.0
+        self._carry = 0.0
+        sx, sy, sth = self.scenario.start_pose
+        self.x, self.y, self.th = sx, sy, math.radians(sth)
+        self.ox = self.oy = self.oth = 0.0  # firmware odometry
+        self.os = 0.0  # signed odometry path length (MOVE goals are measured on it)
+        self.enc_left = self.enc_right = 0.0  # wheel contact distance without slip, nominal R (m)
+        self.v = self.w = 0.0
+        self.sp_v = self.sp_w = 0.0
+        self.target_v = self.target_w = 0.0
+        self.trans_mode, self.rot_mode = TRANS_VEL, ROT_VEL
+        self.move_goal = 0.0
+        self.head_goal = 0.0
+        self.move_speed = fw.trans_vel_max_mm_s / 1000.0
+        self.head_speed = math.radians(fw.rot_vel_max_deg_s)
+        self.acc_v = fw.trans_accel_mm_s2 / 1000.0
+        self.dec_v = fw.trans_decel_mm_s2 / 1000.0
+        self.acc_w = math.radians(fw.rot_accel_deg_s2)
+        self.dec_w = math.radians(fw.rot_decel_deg_s2)
+        self.estop_dec = False  # ESTOP: decelerate at the top rates until at rest
+        self.motors_enabled = False
+        self.halted = False  # watchdog expired: targets read as 0, kept for the resume
+        self.int_left = self.int_right = 0.0
+        self.tq_left = self.tq_right = 0.0
+        self.sat_time_left = self.sat_time_right = 0.0
+        self.stall_left = self.stall_right = False
+        self._rng_slip = random.Random(f"{self._seed}-slip")
+        self.slip_left = self.slip_right = 0.0
+        self._slip_next = 0.0
+        u = self.scenario.uncertainty
+        self._alpha, self._beta = u.alpha_beta(self.params.physical, 0.0)
+
+    def snapshot(self) -> PlantState:
+        return PlantState(
+            t=self.t,
+            truth=(self.x, self.y, self.th),
+            odometry=(self.ox, self.oy, self.oth),
+            v=self.v,
+            w=self.w,
+            setpoint=(self.sp_v, self.sp_w),
+            wheel_speeds=self.wheel_speeds,
+            torques=(self.tq_left, self.tq_right),
+            stalled=(self.stall_left, self.stall_right),
+        )
+
+    @property
+    def wheel_speeds(self) -> tuple[float, float]:
+        """Left, right wheel angular speeds (rad/s), from the true geometry."""
+        return ((self.v - self.l_true * self.w) / self.r_left,
+                (self.v + self.l_true * self.w) / self.r_right)
+
+    @property
+    def encoder_speeds(self) -> tuple[float, float]:
+        """Left, right wheel speeds as the encoders report them (m/s, nominal radius)."""
+        wl, wr = self.wheel_speeds
+        return wl * self.r_nom, wr * self.r_nom
+
+    @property
+    def moving(self) -> bool:
+        return (abs(self.v) > 1e-4 or abs(self.w) > 1e-4 or self.sp_v != 0.0 or self.sp_w != 0.0)
+
+    def at_rest(self) -> bool:
+        return (self.v == 0.0 and self.w == 0.0 and self.sp_v == 0.0 and self.sp_w == 0.0
+                and self.int_left == 0.0 and self.int_right == 0.0)
+
+    # ---------------------------------------------------------- integration
+    def advance(self, dt: float) -> None:
+        """Integrate whole steps covering `dt` seconds; the remainder is carried to the next call."""
+        if dt <= 0.0:
+            return
+        total = self._carry + dt
+        n = int(total / self.dt + 1e-9)
+        self._carry = total - n * self.dt
+        if n > 0:
+            self._run(n)
+
+    def _targets_idle(self) -> bool:
+        return (self.halted or not self.motors_enabled
+                or (self.target_v == 0.0 and self.target_w == 0.0
+                    and self.trans_mode == TRANS_VEL and self.rot_mode == ROT_VEL))
+
+    def _disturbed(self, t0: float, t1: float) -> bool:
+        for p in self.scenario.pushes:
+            if p.at_s < t1 and p.at_s + p.duration_s > t0:
+                return True
+        return False
+
+    def _run(self, n: int) -> None:
+        h = self.dt
+        # Fast path: a robot at rest with nothing to do stays exactly where it is.
+        if self.at_rest() and self._targets_idle() and not self._disturbed(self.t, self.t + n * h):
+            self.t += n * h
+            self.tq_left = self.tq_right = 0.0
+            self.sat_time_left = self.sat_time_right = 0.0
+            self.stall_left = self.stall_right = False
+            return
+        sc = self.scenario
+        phys = self.params.physical
+        unc = sc.uncertainty
+        varies = unc.varies
+        pushes = sc.pushes
+        slip_sigma = sc.slip.sigma
+        slip_period = sc.slip.period_s
+        rng = self._rng_slip
+        coul = sc.friction.coulomb_nm
+        visc = sc.friction.viscous_nm_s
+        drv = sc.drive
+        stall_t, stall_e = drv.stall_time_s, drv.stall_error_rad_s
+        damping = drv.disabled_damping_nm_s
+        kp, ki, lim = self.kp, self.ki, self.torque_limit
+        r_nom, l_nom = self.r_nom, self.l_nom
+        rl, rr, lt = self.r_left, self.r_right, self.l_true
+        fw = self.params.firmware
+        top_dec_v = fw.trans_accel_top_mm_s2 / 1000.0
+        top_dec_w = math.radians(fw.rot_accel_top_deg_s2)
+
+        t = self.t
+        x, y, th = self.x, self.y, self.th
+        ox, oy, oth, os_ = self.ox, self.oy, self.oth, self.os
+        encl, encr = self.enc_left, self.enc_right
+        v, w = self.v, self.w
+        sp_v, sp_w = self.sp_v, self.sp_w
+        il, ir = self.int_left, self.int_right
+        satl, satr = self.sat_time_left, self.sat_time_right
+        alpha, beta = self._alpha, self._beta
+        enabled = self.motors_enabled
+        halted = self.halted
+        tmode, rmode = self.trans_mode, self.rot_mode
+        tgt_v, tgt_w = self.target_v, self.target_w
+        nl, nr = self.slip_left, self.slip_right
+        slip_next = self._slip_next
+        estop = self.estop_dec
+        tql = tqr = 0.0
+
+        for _ in range(n):
+            if varies:
+                alpha, beta = unc.alpha_beta(phys, t)
+            # Effective masses for the force form of (7): v' = (F_R+F_L)/m, w' = L(F_R-F_L)/I.
+            inv_m = alpha * r_nom
+            inv_i = beta * r_nom / l_nom
+
+            wl = (v - lt * w) / rl
+            wr = (v + lt * w) / rr
+            if enabled:
+                # ---- the firmware's setpoint generator (position modes, then ramps)
+                if halted:
+                    tv = tw = 0.0
+                else:
+                    if tmode == TRANS_MOVE:
+                        rem = self.move_goal - os_
+                        if abs(rem) < _MOVE_DONE_M:
+                            tmode = TRANS_VEL
+                            tgt_v = tv = 0.0
+                        else:
+                            tv = min(self.move_speed, math.sqrt(2.0 * self.dec_v * abs(rem)))
+                            tv = tv if rem > 0 else -tv
+                    else:
+                        tv = tgt_v
+                    if rmode == ROT_HEAD:
+                        rem = self.head_goal - oth
+                        if abs(rem) < _HEAD_DONE_RAD:
+                            rmode = ROT_VEL
+                            tgt_w = tw = 0.0
+                        else:
+                            tw = min(self.head_speed, math.sqrt(2.0 * self.dec_w * abs(rem)))
+                            tw = tw if rem > 0 else -tw
+                    else:
+                        tw = tgt_w
+                if estop:
+                    tv = tw = 0.0
+                    da_v = dd_v = top_dec_v
+                    da_w = dd_w = top_dec_w
+                else:
+                    da_v, dd_v, da_w, dd_w = self.acc_v, self.dec_v, self.acc_w, self.dec_w
+                if sp_v < tv:
+                    sp_v += (da_v if sp_v >= 0.0 else dd_v) * h
+                    if sp_v > tv:
+                        sp_v = tv
+                elif sp_v > tv:
+                    sp_v -= (dd_v if sp_v > 0.0 else da_v) * h
+                    if sp_v < tv:
+                        sp_v = tv
+                if sp_w < tw:
+                    sp_w += (da_w if sp_w >= 0.0 else dd_w) * h
+                    if sp_w > tw:
+                        sp_w = tw
+                elif sp_w > tw:
+                    sp_w -= (dd_w if sp_w > 0.0 else da_w) * h
+                    if sp_w < tw:
+                        sp_w = tw
+                if estop and sp_v == 0.0 and sp_w == 0.0:
+                    estop = False
+                # ---- per-wheel PI in the firmware's nominal geometry, conditional anti-windup
+                el = (sp_v - l_nom * sp_w) / r_nom - wl
+                er = (sp_v + l_nom * sp_w) / r_nom - wr
+                nil = il + el * h
+                tql = kp * el + ki * nil
+                if tql > lim:
+                    tql = lim
+                    if el > 0.0:
+                        nil = il
+                    satl = satl + h if abs(el) > stall_e else 0.0
+                elif tql < -lim:
+                    tql = -lim
+                    if el < 0.0:
+                        nil = il
+                    satl = satl + h if abs(el) > stall_e else 0.0
+                else:
+                    satl = 0.0
+                il = nil
+                nir = ir + er * h
+                tqr = kp * er + ki * nir
+                if tqr > lim:
+                    tqr = lim
+                    if er > 0.0:
+                        nir = ir
+                    satr = satr + h if abs(er) > stall_e else 0.0
+                elif tqr < -lim:
+                    tqr = -lim
+                    if er < 0.0:
+                        nir = ir
+                    satr = satr + h if abs(er) > stall_e else 0.0
+                else:
+                    satr = 0.0
+                ir = nir
+            else:
+                # Motors off: no drive, only back-EMF drag; the firmware forgets its setpoints.
+                sp_v = sp_w = 0.0
+                il = ir = 0.0
+                satl = satr = 0.0
+                tql = max(-lim, min(lim, -damping * wl))
+                tqr = max(-lim, min(lim, -damping * wr))
+
+            # ---- wheel torques to ground forces, friction opposing the wheel's turn
+            fl, fr = tql, tqr
+            if visc:
+                fl -= visc * wl
+                fr -= visc * wr
+            if coul:
+                if wl > 1e-3:
+                    fl -= coul
+                elif wl < -1e-3:
+                    fl += coul
+                else:
+                    fl = 0.0 if abs(fl) <= coul else fl - math.copysign(coul, fl)
+                if wr > 1e-3:
+                    fr -= coul
+                elif wr < -1e-3:
+                    fr += coul
+                else:
+                    fr = 0.0 if abs(fr) <= coul else fr - math.copysign(coul, fr)
+            fl /= rl
+            fr /= rr
+
+            # ---- kinematics with the speeds at the start of the step (explicit, consistent)
+            dl = wl * rl  # wheel contact speeds without slip
+            dr = wr * rr
+            # the encoders count what the wheel turned; the firmware converts with the nominal R
+            el_m = wl * r_nom * h
+            er_m = wr * r_nom * h
+            encl += el_m
+            encr += er_m
+            ds = 0.5 * (el_m + er_m)
+            dth = (er_m - el_m) / (2.0 * l_nom)
+            mid = oth + 0.5 * dth
+            ox += ds * math.cos(mid)
+            oy += ds * math.sin(mid)
+            oth += dth
+            os_ += ds
+            # ground truth: the contact slips by a random fraction per wheel
+            if slip_sigma:
+                if t >= slip_next:
+                    nl = rng.gauss(0.0, slip_sigma)
+                    nr = rng.gauss(0.0, slip_sigma)
+                    slip_next = t + slip_period
+                dl *= 1.0 + nl
+                dr *= 1.0 + nr
+            vt = 0.5 * (dl + dr)
+            wt = (dr - dl) / (2.0 * lt)
+            mid = th + 0.5 * wt * h
+            c, s = math.cos(mid), math.sin(mid)
+            x += vt * c * h
+            y += vt * s * h
+            if pushes:
+                for p in pushes:
+                    if p.at_s <= t < p.at_s + p.duration_s:
+                        x -= p.lateral_m_s * s * h
+                        y += p.lateral_m_s * c * h
+            th += wt * h
+
+            # ---- dynamics (7)
+            v += (fl + fr) * inv_m * h
+            w += lt * (fr - fl) * inv_i * h
+            t += h
+
+        # Snap a robot that has come to rest with nothing commanded to an exact rest.
+        if (abs(v) < _REST and abs(w) < _REST and sp_v == 0.0 and sp_w == 0.0
+                and (not enabled or halted or (tgt_v == 0.0 and tgt_w == 0.0
+                                               and tmode == TRANS_VEL and rmode == ROT_VEL))):
+            v = w = 0.0
+            if abs(il) < 1e-6 and abs(ir) < 1e-6:
+                il = ir = 0.0
+
+        self.t = t
+        self.x, self.y, self.th = x, y, th
+        self.ox, self.oy, self.oth, self.os = ox, oy, oth, os_
+        self.enc_left, self.enc_right = encl, encr
+        self.v, self.w = v, w
+        self.sp_v, self.sp_w = sp_v, sp_w
+        self.int_left, self.int_right = il, ir
+        self.tq_left, self.tq_right = tql, tqr
+        self.sat_time_left, self.sat_time_right = satl, satr
+        self.stall_left, self.stall_right = satl > stall_t, satr > stall_t
+        self._alpha, self._beta = alpha, beta
+        self.trans_mode, self.rot_mode = tmode, rmode
+        self.target_v, self.target_w = tgt_v, tgt_w
+        self.slip_left, self.slip_right = nl, nr
+        self._slip_next = slip_next
+        self.estop_dec = estop
+
+    # ---------------------------------------------------- firmware-facing setters
+    def set_velocity(self, v: float | None = None, w: float | None = None) -> None:
+        """Velocity mode on either channel (m/s, rad/s); None leaves that channel alone."""
+        if v is not None:
+            self.trans_mode, self.target_v = TRANS_VEL, v
+        if w is not None:
+            self.rot_mode, self.target_w = ROT_VEL, w
+
+    def start_move(self, distance_m: float, speed_m_s: float) -> None:
+        self.trans_mode = TRANS_MOVE
+        self.move_goal = self.os + distance_m
+        self.move_speed = abs(speed_m_s)
+
+    def start_head(self, delta_rad: float, speed_rad_s: float) -> None:
+        """Turn by `delta_rad` from the current odometry heading (the caller picks the way round)."""
+        self.rot_mode = ROT_HEAD
+        self.head_goal = self.oth + delta_rad
+        self.head_speed = abs(speed_rad_s)
+
+    def stop(self, emergency: bool = False) -> None:
+        self.set_velocity(0.0, 0.0)
+        if emergency:
+            self.estop_dec = True
+
+    def reset_odometry(self, x: float = 0.0, y: float = 0.0, th: float = 0.0) -> None:
+        """Odometry to (x, y, th); pending MOVE/HEAD goals move with it."""
+        self.move_goal -= self.os
+        self.head_goal += th - self.oth
+        self.ox, self.oy, self.oth, self.os = x, y, th, 0.0
+
+    def set_truth(self, x: float, y: float, th: float) -> None:
+        self.x, self.y, self.th = x, y, th

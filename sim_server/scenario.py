@@ -1,0 +1,238 @@
+"""Emulator scenarios (configs/sim/*.yaml): uncertainties, disturbances and faults.
+
+A `Scenario` is a frozen value loaded strictly with `patrolbot.config.build`; every bad key,
+type or range is a one-line ConfigError naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Literal
+
+from patrolbot.config import apply_overrides, bounded, build, load_yaml
+from patrolbot.errors import ConfigError
+from patrolbot.params import PhysicalParams
+from patrolbot.paths import resolve_config
+
+# The paper's uncertainty bounds (section IV): |delta alpha| <= 0.033, |delta beta| <= 0.12.
+ALPHA_BOUND = 0.033
+BETA_BOUND = 0.12
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A time profile for an offset: constant, a step at `at_s`, or a sine."""
+
+    kind: Literal["constant", "step", "sine"] = "constant"
+    value: float = 0.0  # constant offset (before the step; the mean of the sine)
+    at_s: float = bounded(0.0, min=0, unit="s")  # step time
+    step_to: float = 0.0  # value from at_s on (kind: step)
+    amplitude: float = 0.0  # kind: sine
+    period_s: float = bounded(10.0, gt=0, unit="s")
+
+    def at(self, t: float) -> float:
+        """The offset at virtual time t (s)."""
+        if self.kind == "constant":
+            return self.value
+        if self.kind == "step":
+            return self.step_to if t >= self.at_s else self.value
+        return self.value + self.amplitude * math.sin(2.0 * math.pi * t / self.period_s)
+
+    def extremes(self) -> tuple[float, float]:
+        """The lowest and highest value the profile ever takes."""
+        if self.kind == "constant":
+            return self.value, self.value
+        if self.kind == "step":
+            return min(self.value, self.step_to), max(self.value, self.step_to)
+        a = abs(self.amplitude)
+        return self.value - a, self.value + a
+
+    @property
+    def varies(self) -> bool:
+        lo, hi = self.extremes()
+        return lo != hi
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """Mass/inertia offsets (kg, kg m^2) and/or direct alpha/beta offsets, checked against the paper."""
+
+    delta_mass_kg: Profile = field(default_factory=Profile)
+    delta_inertia_kgm2: Profile = field(default_factory=Profile)
+    # Case B of the paper: the inertia grows in proportion to the mass (I = I0 * m / m0).
+    inertia_scales_with_mass: bool = False
+    delta_alpha: Profile = field(default_factory=Profile)  # added to alpha = 1/(R m)
+    delta_beta: Profile = field(default_factory=Profile)  # added to beta = L/(R I)
+    allow_out_of_bounds: bool = False
+
+    @property
+    def varies(self) -> bool:
+        return any(p.varies for p in (self.delta_mass_kg, self.delta_inertia_kgm2,
+                                      self.delta_alpha, self.delta_beta))
+
+    def alpha_beta(self, phys: PhysicalParams, t: float) -> tuple[float, float]:
+        """The plant's alpha and beta at time t (the model (7) gains)."""
+        m = phys.mass_kg + self.delta_mass_kg.at(t)
+        inertia = phys.inertia_kgm2 * (m / phys.mass_kg if self.inertia_scales_with_mass else 1.0)
+        inertia += self.delta_inertia_kgm2.at(t)
+        r, half_track = phys.wheel_radius_m, phys.half_track_m
+        alpha = 1.0 / (r * m) + self.delta_alpha.at(t)
+        beta = half_track / (r * inertia) + self.delta_beta.at(t)
+        return alpha, beta
+
+    def delta_range(self, phys: PhysicalParams) -> tuple[float, float, float, float]:
+        """(min dalpha, max dalpha, min dbeta, max dbeta) over every combination of extremes."""
+        a0, b0 = phys.alpha, phys.beta
+        das, dbs = [], []
+        for dm in self.delta_mass_kg.extremes():
+            for di in self.delta_inertia_kgm2.extremes():
+                for da in self.delta_alpha.extremes():
+                    for db in self.delta_beta.extremes():
+                        u = replace(self, delta_mass_kg=Profile(value=dm),
+                                    delta_inertia_kgm2=Profile(value=di),
+                                    delta_alpha=Profile(value=da), delta_beta=Profile(value=db))
+                        a, b = u.alpha_beta(phys, 0.0)
+                        das.append(a - a0)
+                        dbs.append(b - b0)
+        return min(das), max(das), min(dbs), max(dbs)
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """True wheel radii and track vs the nominal values the firmware odometry uses (percent)."""
+
+    left_radius_pct: float = bounded(0.0, min=-20, max=20, unit="%")
+    right_radius_pct: float = bounded(0.0, min=-20, max=20, unit="%")
+    track_pct: float = bounded(0.0, min=-20, max=20, unit="%")
+
+
+@dataclass(frozen=True)
+class Slip:
+    """Per-wheel multiplicative ground-contact noise N(0, sigma), redrawn every `period_s`."""
+
+    sigma: float = bounded(0.0, min=0, max=0.5)  # 0.01 = 1 %
+    period_s: float = bounded(0.1, gt=0, max=10, unit="s")
+
+
+@dataclass(frozen=True)
+class Push:
+    """A lateral (body-frame, + = left) slip velocity for a while, e.g. a shove."""
+
+    at_s: float = bounded(0.0, min=0, unit="s")
+    duration_s: float = bounded(0.5, gt=0, unit="s")
+    lateral_m_s: float = bounded(0.2, min=-5, max=5, unit="m/s")
+
+
+@dataclass(frozen=True)
+class Friction:
+    """Per-wheel Coulomb and viscous friction torques (0 = none)."""
+
+    coulomb_nm: float = bounded(0.0, min=0, unit="N m")
+    viscous_nm_s: float = bounded(0.0, min=0, unit="N m s/rad")
+
+
+@dataclass(frozen=True)
+class Latency:
+    """Command latency: a command received at t takes effect at t + delay +/- jitter (uniform)."""
+
+    delay_ms: float = bounded(0.0, min=0, max=5000, unit="ms")
+    jitter_ms: float = bounded(0.0, min=0, max=5000, unit="ms")
+
+
+@dataclass(frozen=True)
+class Battery:
+    """Battery model: start voltage and sag rate (null = the robot parameters)."""
+
+    start_v: float | None = bounded(None, gt=0, max=60, unit="V")
+    sag_v_per_h: float | None = bounded(None, min=0, unit="V/h")
+
+
+@dataclass(frozen=True)
+class EStop:
+    """The robot's e-stop button: pressed at `pressed_at_s`, released at `released_at_s` (null: never)."""
+
+    pressed_at_s: float | None = bounded(None, min=0, unit="s")
+    released_at_s: float | None = bounded(None, min=0, unit="s")
+
+
+@dataclass(frozen=True)
+class Drive:
+    """Low-level drive details the robot parameters do not carry."""
+
+    stall_time_s: float = bounded(0.5, gt=0, unit="s")  # saturated this long -> stall bit
+    stall_error_rad_s: float = bounded(1.0, gt=0, unit="rad/s")  # ... while the speed error is this big
+    disabled_damping_nm_s: float = bounded(2.0, min=0, unit="N m s/rad")  # motor off: back-EMF drag
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Link faults, applied by the emulator's I/O side (all off by default)."""
+
+    packet_loss_pct: float = bounded(0.0, min=0, max=100, unit="%")  # server->client packets dropped
+    corrupt_pct: float = bounded(0.0, min=0, max=100, unit="%")  # packets with one flipped byte
+    link_latency_ms: float = bounded(0.0, min=0, max=10000, unit="ms")  # extra delay on sent bytes
+    link_jitter_ms: float = bounded(0.0, min=0, max=10000, unit="ms")
+    fragment_bytes: int = bounded(0, min=0, max=258)  # >0: write in chunks of at most this many bytes
+    drop_at_s: float | None = bounded(None, min=0, unit="s")  # link goes silent at this time ...
+    drop_for_s: float = bounded(0.0, min=0, unit="s")  # ... for this long
+    crash_at_s: float | None = bounded(None, min=0, unit="s")  # emulator exits abruptly
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything that makes one emulator run differ from the nominal robot."""
+
+    name: str = "nominal"
+    description: str = ""
+    seed: int | None = None  # overrides the Firmware seed when set
+    start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # truth x m, y m, theta deg
+    uncertainty: Uncertainty = field(default_factory=Uncertainty)
+    geometry: Geometry = field(default_factory=Geometry)
+    slip: Slip = field(default_factory=Slip)
+    pushes: list[Push] = field(default_factory=list)
+    friction: Friction = field(default_factory=Friction)
+    latency: Latency = field(default_factory=Latency)
+    battery: Battery = field(default_factory=Battery)
+    estop: EStop = field(default_factory=EStop)
+    drive: Drive = field(default_factory=Drive)
+    faults: Faults = field(default_factory=Faults)
+    source: str = ""  # the file it came from (set by load_scenario)
+
+
+def check_scenario(sc: Scenario, phys: PhysicalParams, where: str) -> None:
+    """Refuse uncertainties outside the paper's bounds unless allowed; alpha, beta must stay > 0."""
+    u = sc.uncertainty
+    dmin, dmax, bmin, bmax = u.delta_range(phys)
+    if phys.alpha + dmin <= 0 or phys.beta + bmin <= 0:
+        raise ConfigError(f"{where}: uncertainty: the offsets make the mass or inertia non-positive")
+    if u.allow_out_of_bounds:
+        return
+    eps = 1e-9
+    if max(-dmin, dmax) > ALPHA_BOUND + eps:
+        raise ConfigError(
+            f"{where}: uncertainty: delta alpha reaches {max(-dmin, dmax):.4f}, outside the paper's "
+            f"bound {ALPHA_BOUND} (set uncertainty.allow_out_of_bounds: true to allow it)"
+        )
+    if max(-bmin, bmax) > BETA_BOUND + eps:
+        raise ConfigError(
+            f"{where}: uncertainty: delta beta reaches {max(-bmin, bmax):.4f}, outside the paper's "
+            f"bound {BETA_BOUND} (set uncertainty.allow_out_of_bounds: true to allow it)"
+        )
+
+
+def load_scenario(
+    name_or_path: str | Path = "nominal",
+    overrides: list[str] | None = None,
+    phys: PhysicalParams | None = None,
+) -> Scenario:
+    """Load configs/sim/NAME.yaml (or a path), apply `a.b=value` overrides and validate."""
+    path = resolve_config("sim", name_or_path)
+    data = apply_overrides(load_yaml(path), overrides)
+    if "source" in data:
+        raise ConfigError(f"{path}: unknown key 'source' (it is set by the loader)")
+    where = str(path)
+    sc = build(Scenario, data, where)
+    check_scenario(sc, phys or PhysicalParams(), where)
+    return replace(sc, source=where)
