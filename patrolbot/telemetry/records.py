@@ -1,0 +1,235 @@
+"""Telemetry records: one JSON payload, its schema name and topic, identical on Zenoh and in MCAP.
+
+Builders take plain values (floats, ints, dicts) and return payload dicts; `make_record` turns a
+payload into the bytes that every sink writes. Units are SI (m, rad, s, m/s, rad/s, V).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import time
+from dataclasses import dataclass
+from typing import Any
+
+ROOT = "patrolbot"
+ROBOT_ID_RE = re.compile(r"^[a-z0-9_-]+$")
+
+# stream (key suffix after patrolbot/<robot>/) -> schema name
+STREAMS: dict[str, str] = {
+    "state/pose": "foxglove.PoseInFrame",
+    "state/odom": "patrolbot.Odometry",
+    "state/wheels": "patrolbot.Wheels",
+    "state/battery": "patrolbot.Battery",
+    "state/sip": "patrolbot.Sip",
+    "state/link": "patrolbot.LinkHealth",
+    "state/info": "patrolbot.RobotInfo",
+    "state/tf": "foxglove.FrameTransforms",
+    "control/reference": "patrolbot.Reference",
+    "control/error": "patrolbot.TrackingError",
+    "control/surfaces": "patrolbot.SlidingSurfaces",
+    "control/command": "patrolbot.ControlCommand",
+    "control/timing": "patrolbot.LoopTiming",
+    "sim/truth": "patrolbot.SimTruth",
+    "log": "foxglove.Log",
+}
+COMMAND_SCHEMA = "patrolbot.Command"  # every cmd/<name> stream
+_DUMPS = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+
+
+@dataclass(frozen=True, slots=True)
+class Record:
+    """One telemetry message: the same bytes go to every sink, on the same topic."""
+
+    topic: str
+    schema_name: str
+    data: bytes
+    log_time_ns: int
+    publish_time_ns: int
+
+    def payload(self) -> Any:
+        """The decoded JSON payload (for tests and tools; sinks use `data`)."""
+        return json.loads(self.data)
+
+
+def check_robot_id(robot_id: str) -> str:
+    """Robot ids become key-expression chunks: lower-case letters, digits, '_' and '-' only."""
+    if not ROBOT_ID_RE.match(robot_id):
+        raise ValueError(f"robot id {robot_id!r} must match [a-z0-9_-]+")
+    return robot_id
+
+
+def topic(robot_id: str, stream: str) -> str:
+    """`patrolbot/<robot>/<stream>`: the Zenoh key and the MCAP topic."""
+    return f"{ROOT}/{robot_id}/{stream}"
+
+
+def schema_for_stream(stream: str) -> str:
+    """Schema name of a stream (ValueError for a stream nobody declared)."""
+    name = STREAMS.get(stream)
+    if name is not None:
+        return name
+    if stream.startswith("cmd/") and len(stream) > 4:
+        return COMMAND_SCHEMA
+    raise ValueError(f"unknown telemetry stream {stream!r}")
+
+
+def is_command_topic(topic_name: str) -> bool:
+    """True for `<root>/<robot>/cmd/**` and `srv/**`: audit only, never replayed."""
+    parts = topic_name.split("/", 3)
+    return len(parts) >= 3 and parts[2] in ("cmd", "srv")
+
+
+def encode(payload: dict[str, Any]) -> bytes:
+    """Compact JSON bytes (NaN/inf are refused: they are not JSON)."""
+    return _DUMPS(payload).encode()
+
+
+def make_record(robot_id: str, stream: str, payload: dict[str, Any], t_ns: int | None = None,
+                publish_time_ns: int | None = None) -> Record:
+    """Build a record once; `t_ns` is the log (host) time, default now."""
+    if t_ns is None:
+        t_ns = time.time_ns()
+    return Record(topic(robot_id, stream), schema_for_stream(stream), encode(payload), t_ns,
+                  t_ns if publish_time_ns is None else publish_time_ns)
+
+
+# ---- builders: plain values in, payload dicts out --------------------------------------------
+
+def stamp(t_ns: int) -> dict[str, int]:
+    """Foxglove time `{sec, nsec}` from nanoseconds."""
+    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    return {"sec": sec, "nsec": nsec}
+
+
+def _quat(theta: float) -> dict[str, float]:
+    # planar rotation about z
+    h = 0.5 * theta
+    return {"x": 0.0, "y": 0.0, "z": math.sin(h), "w": math.cos(h)}
+
+
+def _pose2d(p: tuple[float, float, float] | None) -> dict[str, float] | None:
+    if p is None:
+        return None
+    return {"x": float(p[0]), "y": float(p[1]), "theta": float(p[2])}
+
+
+def pose(t_ns: int, x: float, y: float, theta: float, frame_id: str = "odom") -> dict[str, Any]:
+    """foxglove.PoseInFrame of the robot in `frame_id`."""
+    return {
+        "timestamp": stamp(t_ns),
+        "frame_id": frame_id,
+        "pose": {"position": {"x": float(x), "y": float(y), "z": 0.0}, "orientation": _quat(theta)},
+    }
+
+
+def transforms(t_ns: int, x: float, y: float, theta: float, parent: str = "odom",
+               child: str = "base_link") -> dict[str, Any]:
+    """foxglove.FrameTransforms with the single transform parent -> child."""
+    return {"transforms": [{
+        "timestamp": stamp(t_ns), "parent_frame_id": parent, "child_frame_id": child,
+        "translation": {"x": float(x), "y": float(y), "z": 0.0}, "rotation": _quat(theta),
+    }]}
+
+
+def odometry(t_ns: int, x: float, y: float, theta: float, v: float, omega: float,
+             pose_source: str = "sip", encoder_pose: tuple[float, float, float] | None = None,
+             frame_id: str = "odom", body_frame_id: str = "base_link") -> dict[str, Any]:
+    """patrolbot.Odometry: pose, velocities, which pose is used and the encoder-integrated pose."""
+    return {
+        "timestamp": stamp(t_ns), "frame_id": frame_id, "body_frame_id": body_frame_id,
+        "pose": {"x": float(x), "y": float(y), "theta": float(theta)},
+        "v": float(v), "omega": float(omega), "pose_source": pose_source,
+        "encoder_pose": _pose2d(encoder_pose),
+    }
+
+
+def wheels(t_ns: int, left_vel: float, right_vel: float, left_ticks: int | None = None,
+           right_ticks: int | None = None, left_stall: bool = False,
+           right_stall: bool = False) -> dict[str, Any]:
+    """patrolbot.Wheels: measured wheel speeds (m/s), encoder ticks, stall flags."""
+    return {"timestamp": stamp(t_ns), "left_vel": float(left_vel), "right_vel": float(right_vel),
+            "left_ticks": left_ticks, "right_ticks": right_ticks,
+            "left_stall": bool(left_stall), "right_stall": bool(right_stall)}
+
+
+def battery(t_ns: int, voltage: float, state_of_charge: float | None = None,
+            charge_state: int | None = None) -> dict[str, Any]:
+    """patrolbot.Battery."""
+    return {"timestamp": stamp(t_ns), "voltage": float(voltage),
+            "state_of_charge": None if state_of_charge is None else float(state_of_charge),
+            "charge_state": charge_state}
+
+
+def sip(t_ns: int, ptype: int, fields: dict[str, Any], raw: bytes) -> dict[str, Any]:
+    """patrolbot.Sip: the decoded fields and the raw packet body as hex."""
+    return {"timestamp": stamp(t_ns), "ptype": int(ptype), "fields": fields, "hex": raw.hex()}
+
+
+def link(t_ns: int, state: str, counters: dict[str, float]) -> dict[str, Any]:
+    """patrolbot.LinkHealth: link state and numeric health counters."""
+    return {"timestamp": stamp(t_ns), "state": state, "counters": counters}
+
+
+def info(t_ns: int, robot_id: str, identity: dict[str, Any], params: dict[str, Any],
+         config: dict[str, Any] | None = None, versions: dict[str, str] | None = None) -> dict[str, Any]:
+    """patrolbot.RobotInfo: identity, CONFIG packet fields, parameters, software versions."""
+    return {"timestamp": stamp(t_ns), "robot_id": robot_id, "identity": identity, "config": config,
+            "params": params, "versions": versions or {}}
+
+
+def reference(t_ns: int, t: float, x: float, y: float, theta: float, v: float,
+              omega: float) -> dict[str, Any]:
+    """patrolbot.Reference: the desired pose and velocities at trajectory time t (s)."""
+    return {"timestamp": stamp(t_ns), "t": float(t), "x": float(x), "y": float(y), "theta": float(theta),
+            "v": float(v), "omega": float(omega)}
+
+
+def tracking_error(t_ns: int, xe: float, ye: float, theta_e: float) -> dict[str, Any]:
+    """patrolbot.TrackingError in the robot frame."""
+    return {"timestamp": stamp(t_ns), "xe": float(xe), "ye": float(ye), "theta_e": float(theta_e)}
+
+
+def surfaces(t_ns: int, s1: float, s2: float) -> dict[str, Any]:
+    """patrolbot.SlidingSurfaces."""
+    return {"timestamp": stamp(t_ns), "s1": float(s1), "s2": float(s2)}
+
+
+def command(t_ns: int, v: float, omega: float, left_vel: float, right_vel: float,
+            a_v: float = 0.0, a_omega: float = 0.0) -> dict[str, Any]:
+    """patrolbot.ControlCommand: what the controller sent."""
+    return {"timestamp": stamp(t_ns), "v": float(v), "omega": float(omega), "left_vel": float(left_vel),
+            "right_vel": float(right_vel), "a_v": float(a_v), "a_omega": float(a_omega)}
+
+
+def timing(t_ns: int, period_s: float, late: int = 0, missed: int = 0,
+           sip_to_command_s: float | None = None) -> dict[str, Any]:
+    """patrolbot.LoopTiming."""
+    return {"timestamp": stamp(t_ns), "period_s": float(period_s), "late": int(late), "missed": int(missed),
+            "sip_to_command_s": None if sip_to_command_s is None else float(sip_to_command_s)}
+
+
+def sim_truth(t_ns: int, sim_time_s: float, x: float, y: float, theta: float, v: float,
+              omega: float) -> dict[str, Any]:
+    """patrolbot.SimTruth: the emulator's ground-truth pose."""
+    return {"timestamp": stamp(t_ns), "sim_time_s": float(sim_time_s), "x": float(x), "y": float(y),
+            "theta": float(theta), "v": float(v), "omega": float(omega)}
+
+
+LOG_LEVELS = {"DEBUG": 1, "INFO": 2, "WARNING": 3, "ERROR": 4, "CRITICAL": 5, "FATAL": 5}
+
+
+def log(t_ns: int, level: int | str, message: str, name: str = "patrolbot", file: str = "",
+        line: int = 0) -> dict[str, Any]:
+    """foxglove.Log; `level` is Foxglove's int or a logging level name."""
+    lvl = LOG_LEVELS.get(level.upper(), 0) if isinstance(level, str) else int(level)
+    return {"timestamp": stamp(t_ns), "level": lvl, "message": message, "name": name, "file": file,
+            "line": int(line)}
+
+
+def command_received(t_ns: int, name: str, payload: Any, accepted: bool,
+                     reason: str | None = None) -> dict[str, Any]:
+    """patrolbot.Command: a command as received, for the audit trail (stream `cmd/<name>`)."""
+    return {"timestamp": stamp(t_ns), "name": name, "payload": payload, "accepted": bool(accepted),
+            "reason": reason}

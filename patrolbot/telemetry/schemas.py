@@ -1,0 +1,156 @@
+"""JSON schemas (draft 2020-12) for every telemetry record, keyed by schema name.
+
+Foxglove well-known names copy the field layout Foxglove documents for its JSON schemas, so a
+log opens in Foxglove as is; everything else is `patrolbot.*`.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+from typing import Any
+
+DRAFT = "https://json-schema.org/draft/2020-12/schema"
+
+NUM: dict[str, Any] = {"type": "number"}
+INT: dict[str, Any] = {"type": "integer"}
+STR: dict[str, Any] = {"type": "string"}
+BOOL: dict[str, Any] = {"type": "boolean"}
+ANY_OBJ: dict[str, Any] = {"type": "object"}
+HEX: dict[str, Any] = {"type": "string", "pattern": "^[0-9a-f]*$"}
+
+
+def _nullable(s: dict[str, Any]) -> dict[str, Any]:
+    return {"anyOf": [s, {"type": "null"}]}
+
+
+def _obj(props: dict[str, Any], optional: tuple[str, ...] = (), extra: bool = False) -> dict[str, Any]:
+    return {
+        "type": "object",
+        "properties": props,
+        "required": [k for k in props if k not in optional],
+        "additionalProperties": extra,
+    }
+
+
+TIME = _obj({
+    "sec": {"type": "integer", "minimum": 0},
+    "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
+})
+VEC3 = _obj({"x": NUM, "y": NUM, "z": NUM})
+QUAT = _obj({"x": NUM, "y": NUM, "z": NUM, "w": NUM})
+POSE = _obj({"position": VEC3, "orientation": QUAT})
+POSE2D = _obj({"x": NUM, "y": NUM, "theta": NUM})
+FRAME_TRANSFORM = _obj(
+    {"timestamp": TIME, "parent_frame_id": STR, "child_frame_id": STR, "translation": VEC3, "rotation": QUAT}
+)
+
+_BODIES: dict[str, dict[str, Any]] = {
+    "foxglove.PoseInFrame": _obj({"timestamp": TIME, "frame_id": STR, "pose": POSE}),
+    "foxglove.FrameTransforms": _obj({"transforms": {"type": "array", "items": FRAME_TRANSFORM}}),
+    "foxglove.Log": _obj(
+        {
+            "timestamp": TIME,
+            # Foxglove's LogLevel enum: 0 UNKNOWN, 1 DEBUG, 2 INFO, 3 WARNING, 4 ERROR, 5 FATAL
+            "level": {"type": "integer", "enum": [0, 1, 2, 3, 4, 5]},
+            "message": STR,
+            "name": STR,
+            "file": STR,
+            "line": {"type": "integer", "minimum": 0},
+        }
+    ),
+    "patrolbot.Odometry": _obj(
+        {
+            "timestamp": TIME,
+            "frame_id": STR,
+            "body_frame_id": STR,
+            "pose": POSE2D,
+            "v": NUM,
+            "omega": NUM,
+            "pose_source": STR,
+            "encoder_pose": _nullable(POSE2D),
+        }
+    ),
+    "patrolbot.Wheels": _obj(
+        {
+            "timestamp": TIME,
+            "left_vel": NUM,
+            "right_vel": NUM,
+            "left_ticks": _nullable(INT),
+            "right_ticks": _nullable(INT),
+            "left_stall": BOOL,
+            "right_stall": BOOL,
+        }
+    ),
+    "patrolbot.Battery": _obj(
+        {"timestamp": TIME, "voltage": NUM, "state_of_charge": _nullable(NUM), "charge_state": _nullable(INT)}
+    ),
+    "patrolbot.Sip": _obj(
+        {"timestamp": TIME, "ptype": INT, "fields": ANY_OBJ, "hex": HEX}
+    ),
+    "patrolbot.LinkHealth": _obj(
+        {"timestamp": TIME, "state": STR, "counters": {"type": "object", "additionalProperties": NUM}}
+    ),
+    "patrolbot.RobotInfo": _obj(
+        {
+            "timestamp": TIME,
+            "robot_id": STR,
+            "identity": ANY_OBJ,
+            "config": _nullable(ANY_OBJ),
+            "params": ANY_OBJ,
+            "versions": {"type": "object", "additionalProperties": STR},
+        }
+    ),
+    "patrolbot.Reference": _obj(
+        {"timestamp": TIME, "t": NUM, "x": NUM, "y": NUM, "theta": NUM, "v": NUM, "omega": NUM}
+    ),
+    "patrolbot.TrackingError": _obj({"timestamp": TIME, "xe": NUM, "ye": NUM, "theta_e": NUM}),
+    "patrolbot.SlidingSurfaces": _obj({"timestamp": TIME, "s1": NUM, "s2": NUM}),
+    "patrolbot.ControlCommand": _obj(
+        {
+            "timestamp": TIME,
+            "v": NUM,
+            "omega": NUM,
+            "left_vel": NUM,
+            "right_vel": NUM,
+            "a_v": NUM,
+            "a_omega": NUM,
+        }
+    ),
+    "patrolbot.LoopTiming": _obj(
+        {
+            "timestamp": TIME,
+            "period_s": NUM,
+            "late": {"type": "integer", "minimum": 0},
+            "missed": {"type": "integer", "minimum": 0},
+            "sip_to_command_s": _nullable(NUM),
+        }
+    ),
+    "patrolbot.SimTruth": _obj(
+        {"timestamp": TIME, "sim_time_s": NUM, "x": NUM, "y": NUM, "theta": NUM, "v": NUM, "omega": NUM}
+    ),
+    "patrolbot.Command": _obj(
+        {
+            "timestamp": TIME,
+            "name": STR,
+            "payload": {},  # whatever the sender put, kept verbatim for audit
+            "accepted": BOOL,
+            "reason": _nullable(STR),
+        }
+    ),
+}
+
+
+def schema(name: str) -> dict[str, Any]:
+    """The full JSON schema for `name` (KeyError if unknown)."""
+    body = _BODIES[name]
+    return {"$schema": DRAFT, "title": name, **body}
+
+
+@cache
+def schema_bytes(name: str) -> bytes:
+    """The schema as the bytes stored in MCAP schema records."""
+    return json.dumps(schema(name), separators=(",", ":"), sort_keys=True).encode()
+
+
+SCHEMA_NAMES: tuple[str, ...] = tuple(_BODIES)

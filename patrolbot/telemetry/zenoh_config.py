@@ -1,0 +1,100 @@
+"""Zenoh session configuration: bundled profiles, files, $ZENOH_CONFIG and CLI overrides."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from ..errors import ConfigError
+from ..paths import configs_dir
+
+ENV_VAR = "ZENOH_CONFIG"
+PROFILES = ("default", "lan", "secured")
+
+
+def profile_path(name: str) -> Path:
+    """Path of a bundled profile under configs/zenoh/ (`default`, `lan`, `secured`)."""
+    folder = configs_dir() / "zenoh"
+    for ext in (".yaml", ".json5"):
+        p = folder / f"{name}{ext}"
+        if p.exists():
+            return p
+    raise ConfigError(f"unknown zenoh profile {name!r}: known profiles are {', '.join(PROFILES)}")
+
+
+def _load(path: str | os.PathLike[str]) -> zenoh.Config:
+    p = Path(path)
+    if not p.exists() and os.sep not in str(path) and p.suffix == "":
+        p = profile_path(str(path))  # a bare profile name
+    if not p.is_file():
+        raise ConfigError(f"{p}: zenoh config file not found")
+    try:
+        return zenoh.Config.from_file(str(p))
+    except zenoh.ZError as exc:
+        raise ConfigError(f"{p}: invalid zenoh config: {exc}") from None
+
+
+def _insert(conf: zenoh.Config, key: str, value: Any, where: str) -> None:
+    try:
+        conf.insert_json5(key, json.dumps(value))
+    except zenoh.ZError as exc:
+        raise ConfigError(f"{where}: invalid zenoh setting {key}={json.dumps(value)}: {exc}") from None
+
+
+def zenoh_config(config_file: str | os.PathLike[str] | None = None, connect: Iterable[str] = (),
+                 listen: Iterable[str] = (), mode: str | None = None,
+                 extra: dict[str, Any] | None = None) -> zenoh.Config:
+    """A zenoh.Config from `config_file`, else $ZENOH_CONFIG, else configs/zenoh/default.yaml.
+
+    Giving `connect` or `listen` replaces both endpoint lists of the file (so an explicit
+    endpoint never mixes with the default loopback hub). `extra` maps json5 keys
+    ("transport/auth/usrpwd/user") to values inserted last.
+    """
+    source = config_file or os.environ.get(ENV_VAR) or profile_path("default")
+    conf = _load(source)
+    connect, listen = list(connect), list(listen)
+    if connect or listen:
+        _insert(conf, "connect/endpoints", connect, "--zenoh-connect")
+        _insert(conf, "listen/endpoints", listen, "--zenoh-listen")
+    if mode is not None:
+        if mode not in ("peer", "client", "router"):
+            raise ConfigError(f"zenoh mode {mode!r}: expected peer, client or router")
+        _insert(conf, "mode", mode, "--zenoh-mode")
+    for key, value in (extra or {}).items():
+        _insert(conf, key, value, "zenoh setting")
+    return conf
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add --zenoh-config, --zenoh-connect, --zenoh-listen, --zenoh-mode and --no-zenoh."""
+    g = parser.add_argument_group("zenoh", "live telemetry over Zenoh (default: loopback only, "
+                                  "configs/zenoh/default.yaml; $ZENOH_CONFIG is honoured)")
+    g.add_argument("--zenoh-config", metavar="FILE",
+                   help="zenoh config file (JSON5 or YAML), or a bundled profile: default, lan, secured")
+    g.add_argument("--zenoh-connect", metavar="ENDPOINT", action="append", default=[],
+                   help="endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable)")
+    g.add_argument("--zenoh-listen", metavar="ENDPOINT", action="append", default=[],
+                   help="endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    g.add_argument("--zenoh-mode", choices=["peer", "client", "router"], default=None,
+                   help="zenoh session mode (default from the config: peer)")
+    g.add_argument("--no-zenoh", action="store_true", help="do not open a Zenoh session at all")
+
+
+def zenoh_from_args(args: argparse.Namespace) -> zenoh.Config | None:
+    """The session config the flags ask for, or None with --no-zenoh."""
+    if getattr(args, "no_zenoh", False):
+        return None
+    return zenoh_config(getattr(args, "zenoh_config", None), getattr(args, "zenoh_connect", []),
+                        getattr(args, "zenoh_listen", []), getattr(args, "zenoh_mode", None))
+
+
+def zenoh_explicit(args: argparse.Namespace) -> bool:
+    """True if the user asked for Zenoh explicitly: then failing to open it is an error (exit 69)."""
+    return bool(getattr(args, "zenoh_config", None) or getattr(args, "zenoh_connect", None)
+                or getattr(args, "zenoh_listen", None) or os.environ.get(ENV_VAR))

@@ -1,0 +1,166 @@
+"""Zenoh publisher sink: declared publishers, a liveliness token and the state/info queryable.
+
+`write()` only appends to a bounded queue (drop-oldest, counted); a background thread does the
+puts, so a dead router or a slow network costs the caller nothing.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import threading
+from typing import Any
+
+import zenoh
+
+from ..errors import UnavailableError
+from .records import ROOT, Record, check_robot_id
+
+log = logging.getLogger(__name__)
+
+
+def open_session(conf: zenoh.Config) -> zenoh.Session:
+    """zenoh.open, with zenoh's own message in an UnavailableError on failure."""
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        raise UnavailableError(f"cannot open zenoh session: {exc}") from None
+
+
+class ZenohSink:
+    """Publishes records on their topic with encoding `application/json;<schema name>`."""
+
+    def __init__(self, conf: zenoh.Config | None, robot_id: str, process: str = "driver", *,
+                 required: bool = False, queue_size: int = 1024, block: bool = False,
+                 root: str = ROOT, session: zenoh.Session | None = None) -> None:
+        """Open the session now; on failure raise UnavailableError if `required`, else warn and disable.
+
+        `block=True` (replay) waits for queue space and uses CongestionControl.BLOCK so nothing
+        is dropped; the default drops the oldest queued record instead.
+        """
+        self.robot_id = check_robot_id(robot_id)
+        self.root = root
+        self.block = block
+        self.dropped = 0
+        self.sent = 0
+        self.errors = 0
+        self.enabled = False
+        self._owns_session = session is None
+        self._queue: collections.deque[Record] = collections.deque()
+        self._maxlen = max(1, queue_size)
+        self._cond = threading.Condition()
+        self._stop = False
+        self._publishers: dict[str, Any] = {}
+        self._latest_info: Record | None = None
+        self._token = self._queryable = None
+        self._thread: threading.Thread | None = None
+        self.session: zenoh.Session | None = session
+        if self.session is None:
+            if conf is None:
+                return
+            try:
+                self.session = open_session(conf)
+            except UnavailableError as exc:
+                if required:
+                    raise
+                log.warning("%s; live telemetry disabled, the run goes on", exc)
+                return
+        base = f"{root}/{self.robot_id}"
+        self.token_key = f"{base}/alive/{process}"
+        self.info_key = f"{base}/state/info"
+        self._token = self.session.liveliness().declare_token(self.token_key)
+        self._queryable = self.session.declare_queryable(self.info_key, self._on_info_query)
+        self.enabled = True
+        self._thread = threading.Thread(target=self._run, name=f"zenoh-sink-{process}", daemon=True)
+        self._thread.start()
+
+    # -- caller side: never blocks unless block=True --------------------------------------------
+    def write(self, record: Record) -> None:
+        """Queue a record for publishing (drops the oldest when the queue is full)."""
+        if not self.enabled:
+            return
+        if record.topic == self.info_key:
+            self._latest_info = record
+        with self._cond:
+            if self.block:
+                while len(self._queue) >= self._maxlen and not self._stop:
+                    self._cond.wait(0.1)
+            elif len(self._queue) >= self._maxlen:
+                self._queue.popleft()
+                self.dropped += 1
+            self._queue.append(record)
+            self._cond.notify_all()
+
+    # -- background thread ----------------------------------------------------------------------
+    def _publisher(self, record: Record) -> Any:
+        pub = self._publishers.get(record.topic)
+        if pub is None:
+            cc = zenoh.CongestionControl.BLOCK if self.block else zenoh.CongestionControl.DROP
+            pub = self.session.declare_publisher(
+                record.topic, encoding=zenoh.Encoding.APPLICATION_JSON.with_schema(record.schema_name),
+                congestion_control=cc)
+            self._publishers[record.topic] = pub
+        return pub
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while not self._queue and not self._stop:
+                    self._cond.wait()
+                if not self._queue:
+                    return  # stopped and drained
+                record = self._queue.popleft()
+                self._cond.notify_all()
+            try:
+                self._publisher(record).put(record.data)
+                self.sent += 1
+            except Exception as exc:  # a put failure must not kill the thread
+                self.errors += 1
+                if self.errors == 1:
+                    log.warning("zenoh put on %s failed: %s", record.topic, exc)
+
+    def _on_info_query(self, query: zenoh.Query) -> None:
+        rec = self._latest_info
+        if rec is None:
+            query.reply_err(b"no robot info yet")
+        else:
+            query.reply(self.info_key, rec.data,
+                        encoding=zenoh.Encoding.APPLICATION_JSON.with_schema(rec.schema_name))
+
+    def flush(self, timeout: float = 2.0) -> bool:
+        """Wait until the queue is empty (True) or `timeout` passes (False)."""
+        with self._cond:
+            return self._cond.wait_for(lambda: not self._queue or not self.enabled, timeout)
+
+    def close(self, timeout: float = 1.0) -> None:
+        """Publish what is queued (bounded by `timeout`), drop the token and close the session."""
+        if not self.enabled:
+            return
+        self.flush(timeout)
+        self.enabled = False
+        with self._cond:
+            self._stop = True
+            self._queue.clear()
+            self._cond.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout)
+        for ent in (self._queryable, self._token, *self._publishers.values()):
+            try:
+                ent.undeclare()
+            except Exception:
+                pass
+        if self._owns_session and self.session is not None:
+            try:
+                self.session.close()
+            except Exception as exc:
+                log.warning("closing zenoh session: %s", exc)
+
+
+def sink_from_args(args: Any, robot_id: str, process: str, **kwargs: Any) -> ZenohSink | None:
+    """The CLI's Zenoh sink: None with --no-zenoh; fails (exit 69) only if endpoints were explicit."""
+    from .zenoh_config import zenoh_explicit, zenoh_from_args
+
+    conf = zenoh_from_args(args)
+    if conf is None:
+        return None
+    return ZenohSink(conf, robot_id, process, required=zenoh_explicit(args), **kwargs)
