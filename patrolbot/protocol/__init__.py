@@ -16,6 +16,18 @@ from .commands import (
     vel2_value,
 )
 from .framing import HEADER, MAX_BODY, MAX_EMIT_BODY, PacketReader, ProtocolError, checksum, encode_packet
+from .packets import (
+    ConfigPacket,
+    EncoderPacket,
+    IoPacket,
+    LockstepAck,
+    ServerPacket,
+    SimStat,
+    StandardSip,
+    SyncReply,
+    UnknownPacket,
+    decode_server_packet,
+)
 
 __all__ = [
     "ARG_INT",
@@ -26,6 +38,16 @@ __all__ = [
     "MAX_EMIT_BODY",
     "Cmd",
     "CommandPacket",
+    "ConfigPacket",
+    "EncoderPacket",
+    "IoPacket",
+    "LockstepAck",
+    "ServerPacket",
+    "SimStat",
+    "StandardSip",
+    "SyncReply",
+    "UnknownPacket",
+    "decode_server_packet",
     "PacketReader",
     "ProtocolError",
     "checksum",
