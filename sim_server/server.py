@@ -1,0 +1,147 @@
+"""EmulatorServer: N independent emulated robots, each on its own TCP port or pty, one thread each."""
+
+from __future__ import annotations
+
+import dataclasses
+import errno
+import logging
+import time
+
+from patrolbot.errors import UnavailableError, UsageError
+from patrolbot.params import RobotParams
+
+from .emulator import RobotEmulator
+from .listeners import Endpoint, Link, LinkFactory, PtyEndpoint, RobotThread, TcpEndpoint
+
+log = logging.getLogger(__name__)
+
+MAX_ROBOTS = 64
+
+
+def robot_identity(params: RobotParams, index: int, robots: int) -> tuple[str, RobotParams]:
+    """Robot *index* (1-based) is `emu000i` with serial `EMU000i` (docs/architecture.md)."""
+    serial = params.identity.serial if robots == 1 else f"EMU{index:04d}"
+    p = dataclasses.replace(params, identity=dataclasses.replace(params.identity, serial=serial))
+    return serial.lower(), p
+
+
+class EmulatorServer:
+    """Start/stop a set of robots. Use as a context manager; `endpoints` after start()."""
+
+    def __init__(
+        self,
+        params: RobotParams,
+        scenario=None,
+        host: str = "127.0.0.1",
+        port: int = 8101,
+        robots: int = 1,
+        pty: bool = False,
+        speed: float = 1.0,
+        allow_lockstep: bool = False,
+        seed: int = 0,
+        *,
+        link_factory: LinkFactory | None = None,
+        preempt_idle_s: float | None = None,
+        stale_s: float = 60.0,
+    ) -> None:
+        if not 1 <= robots <= MAX_ROBOTS:
+            raise UsageError(f"--robots must be 1..{MAX_ROBOTS}, got {robots}")
+        if not speed > 0:
+            raise UsageError(f"--speed must be > 0, got {speed}")
+        if not 0 <= port <= 65535 or (port and port + robots - 1 > 65535):
+            raise UsageError(f"--port {port}: out of range for {robots} robot(s)")
+        self.params = params
+        self.scenario = scenario
+        self.host, self.port, self.robots, self.pty = host, port, robots, pty
+        self.speed, self.allow_lockstep, self.seed = speed, allow_lockstep, seed
+        self.link_factory = link_factory or (lambda emu: Link())
+        # A silent client is replaced by a waiting one after the watchdog time by default.
+        self.preempt_idle_s = (
+            preempt_idle_s if preempt_idle_s is not None else params.firmware.watchdog_ms / 1000.0
+        )
+        self.stale_s = stale_s
+        self._emulators: list[RobotEmulator] = []
+        self._endpoints: list[Endpoint] = []
+        self._threads: list[RobotThread] = []
+
+    # ---- lifecycle -----------------------------------------------------------------------
+
+    def start(self) -> EmulatorServer:
+        """Bind every endpoint first (all or nothing), then start the robot threads."""
+        if self._threads:
+            return self
+        now = time.monotonic()
+        try:
+            for i in range(1, self.robots + 1):
+                rid, p = robot_identity(self.params, i, self.robots)
+                emu = RobotEmulator(
+                    p, self.scenario, robot_id=rid, seed=self.seed + i - 1, speed=self.speed,
+                    allow_lockstep=self.allow_lockstep, serial_line=self.pty, real_now=now,
+                )
+                self._emulators.append(emu)
+                self._endpoints.append(self._endpoint(emu, i))
+        except BaseException:
+            self._close_endpoints()
+            raise
+        for ep in self._endpoints:
+            t = RobotThread(ep)
+            self._threads.append(t)
+            t.start()
+        return self
+
+    def _endpoint(self, emu: RobotEmulator, i: int) -> Endpoint:
+        link = self.link_factory(emu)
+        if self.pty:
+            try:
+                return PtyEndpoint(emu, link)
+            except OSError as exc:
+                raise UnavailableError(f"cannot create a pseudo-terminal: {exc.strerror}") from None
+        port = self.port + i - 1 if self.port else 0
+        try:
+            return TcpEndpoint(
+                emu, link, self.host, port, preempt_idle_s=self.preempt_idle_s, stale_s=self.stale_s,
+            )
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                raise UnavailableError(f"{self.host}:{port} is already in use") from None
+            raise UnavailableError(f"cannot listen on {self.host}:{port}: {exc.strerror or exc}") from None
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Stop every thread, join it, close every descriptor. Safe to call twice."""
+        for t in self._threads:
+            t.stop()
+        for t in self._threads:
+            t.join(timeout)
+            if t.is_alive():
+                log.warning("%s did not stop within %.1f s", t.name, timeout)
+        if not self._threads:
+            self._close_endpoints()
+        self._threads.clear()
+
+    def _close_endpoints(self) -> None:
+        for ep in self._endpoints:
+            ep.close()
+
+    def __enter__(self) -> EmulatorServer:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # ---- inspection ----------------------------------------------------------------------
+
+    @property
+    def endpoints(self) -> list[dict]:
+        """One dict per robot: {"robot": id, "tcp": "host:port"} or {"robot": id, "pty": path}."""
+        return [ep.describe() for ep in self._endpoints]
+
+    def robot(self, i: int) -> RobotEmulator:
+        """The emulator of robot i (0-based index; robot ids are 1-based)."""
+        return self._emulators[i]
+
+    def endpoint(self, i: int) -> Endpoint:
+        return self._endpoints[i]
+
+    @property
+    def running(self) -> bool:
+        return any(t.is_alive() for t in self._threads)
