@@ -212,12 +212,12 @@ def check_scenario(sc: Scenario, phys: PhysicalParams, where: str) -> None:
     eps = 1e-9
     if max(-dmin, dmax) > ALPHA_BOUND + eps:
         raise ConfigError(
-            f"{where}: uncertainty: delta alpha reaches {max(-dmin, dmax):.4f}, outside the paper's "
+            f"{where}: uncertainty: |delta alpha| reaches {max(-dmin, dmax):.4f}, outside the paper's "
             f"bound {ALPHA_BOUND} (set uncertainty.allow_out_of_bounds: true to allow it)"
         )
     if max(-bmin, bmax) > BETA_BOUND + eps:
         raise ConfigError(
-            f"{where}: uncertainty: delta beta reaches {max(-bmin, bmax):.4f}, outside the paper's "
+            f"{where}: uncertainty: |delta beta| reaches {max(-bmin, bmax):.4f}, outside the paper's "
             f"bound {BETA_BOUND} (set uncertainty.allow_out_of_bounds: true to allow it)"
         )
 
