@@ -1,0 +1,1 @@
+"""Trajectory generation: reference type, speed planner, shapes and the YAML loader."""
