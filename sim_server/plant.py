@@ -20,7 +20,8 @@ TRANS_VEL, TRANS_MOVE = 0, 1  # translation channel: velocity or MOVE (position)
 ROT_VEL, ROT_HEAD = 0, 1  # rotation channel: velocity or HEAD (heading) mode
 _MOVE_DONE_M = 0.0005  # MOVE finished within 0.5 mm of the goal
 _HEAD_DONE_RAD = math.radians(0.05)
-_REST = 1e-7  # below this (m/s, rad/s) the robot is snapped to an exact rest
+_REST = 1e-4  # below this (m/s, rad/s) an idle robot is snapped to an exact rest
+_COULOMB_SLOPE = 1.0 / 0.05  # full Coulomb torque from 0.05 rad/s of wheel speed on
 
 
 @dataclass(frozen=True)
@@ -157,6 +158,8 @@ class Plant:
             self.tq_left = self.tq_right = 0.0
             self.sat_time_left = self.sat_time_right = 0.0
             self.stall_left = self.stall_right = False
+            if self.scenario.uncertainty.varies:
+                self._alpha, self._beta = self.scenario.uncertainty.alpha_beta(self.params.physical, self.t)
             return
         sc = self.scenario
         phys = self.params.physical
@@ -301,18 +304,9 @@ class Plant:
                 fl -= visc * wl
                 fr -= visc * wr
             if coul:
-                if wl > 1e-3:
-                    fl -= coul
-                elif wl < -1e-3:
-                    fl += coul
-                else:
-                    fl = 0.0 if abs(fl) <= coul else fl - math.copysign(coul, fl)
-                if wr > 1e-3:
-                    fr -= coul
-                elif wr < -1e-3:
-                    fr += coul
-                else:
-                    fr = 0.0 if abs(fr) <= coul else fr - math.copysign(coul, fr)
+                # Coulomb friction, regularised near zero speed so explicit steps cannot chatter.
+                fl -= coul * max(-1.0, min(1.0, wl * _COULOMB_SLOPE))
+                fr -= coul * max(-1.0, min(1.0, wr * _COULOMB_SLOPE))
             fl /= rl
             fr /= rr
 
@@ -361,9 +355,9 @@ class Plant:
         if (abs(v) < _REST and abs(w) < _REST and sp_v == 0.0 and sp_w == 0.0
                 and (not enabled or halted or (tgt_v == 0.0 and tgt_w == 0.0
                                                and tmode == TRANS_VEL and rmode == ROT_VEL))):
+            # like firmware switching the PWM off at a zero setpoint: no creeping integrators
             v = w = 0.0
-            if abs(il) < 1e-6 and abs(ir) < 1e-6:
-                il = ir = 0.0
+            il = ir = 0.0
 
         self.t = t
         self.x, self.y, self.th = x, y, th
