@@ -1,0 +1,822 @@
+"""`Robot`: one I/O thread runs a `ClientSession` over a transport; the caller gets one state per SIP.
+
+    with Robot("tcp://127.0.0.1:8101") as robot:
+        for state in robot.states(timeout=1.0):
+            robot.vel_rotvel(300, 0)          # thread-safe; held and re-sent as ARIA does
+
+Commands issued between two `next_state()` calls apply to the next cycle (in lockstep the
+SIM_STEP for that cycle is sent after them). `close()` always stops, disables and CLOSEs.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import selectors
+import threading
+import time
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from typing import Any
+
+from .errors import ConfigError, LinkError, PatrolbotError, UnavailableError
+from .odometry import EncoderOdometry
+from .params import RobotParams, params_for_subclass
+from .protocol import client as cs
+from .protocol.commands import vel2_value
+from .protocol.packets import EncoderPacket, SimStat, StandardSip
+from .state import LinkHealth, RateMeter, RobotState, StateDecoder, Truth, truth_from_simstat
+from .transport import RobotAddress, Transport, open_transport, parse_robot
+
+log = logging.getLogger("patrolbot.robot")
+
+POLL_S = 0.01  # I/O loop granularity: session timers are 10 ms apart at worst
+EXTRAS_WAIT_S = 0.03  # how long a SIP waits for its ENCODER/SIMSTAT companions
+MOVE_LIMIT_MM = 5000  # ARIA advises keeping MOVE within (-5000, 5000] (spec 6.5)
+
+
+@dataclass(frozen=True)
+class RobotInfo:
+    """Identity and configuration learnt at connect."""
+
+    robot: str
+    robot_id: str
+    name: str
+    robot_class: str
+    subclass: str
+    serial: str | None
+    config: Any | None  # ConfigPacket or None
+    params: RobotParams
+    lockstep: bool
+    baud: int | None
+    ticks_mm: float
+
+
+@dataclass
+class _Limits:
+    trans_top: float
+    rot_top: float
+    trans_max: float
+    rot_max: float
+    trans_accel_top: float
+    rot_accel_top: float
+
+
+class _RateLimitedWarning:
+    """One warning per key per interval, with the count of suppressed repeats."""
+
+    def __init__(self, interval_s: float = 1.0):
+        self.interval = interval_s
+        self._last: dict[str, float] = {}
+        self._suppressed: dict[str, int] = {}
+
+    def warn(self, key: str, msg: str) -> None:
+        now = time.monotonic()
+        if now - self._last.get(key, -1e9) >= self.interval:
+            n = self._suppressed.pop(key, 0)
+            log.warning("%s%s", msg, f" ({n} similar suppressed)" if n else "")
+            self._last[key] = now
+        else:
+            self._suppressed[key] = self._suppressed.get(key, 0) + 1
+
+
+class Robot:
+    """A connected PatrolBot (or any ARCOS server). See the module docstring for the pattern."""
+
+    def __init__(
+        self,
+        robot: str,
+        *,
+        baud: int | None = None,
+        params: RobotParams | None = None,
+        pose_source: str = "sip",
+        lockstep: bool | None = None,
+        sim_stat: bool | None = None,
+        encoder: bool | None = None,
+        enable_motors: bool = True,
+        link_timeout_s: float = 0.5,
+        connect_timeout_s: float = 12.0,
+        tcp_connect_timeout_s: float = 3.0,
+        auto_reconnect: bool = False,
+        reconnect_initial_s: float = 0.2,
+        reconnect_max_s: float = 5.0,
+        max_reconnect_attempts: int = 0,
+        timing: cs.SessionTiming | None = None,
+        queue_size: int = 1000,
+        robot_id: str | None = None,
+        sim_overrides: list[str] | None = None,
+    ):
+        if pose_source not in ("sip", "encoder"):
+            raise ConfigError(f"pose_source must be 'sip' or 'encoder', got {pose_source!r}")
+        self.address: RobotAddress = parse_robot(robot, baud)
+        self.robot = robot
+        self._fixed_params = params
+        self.pose_source = pose_source
+        is_sim = self.address.kind == "sim"
+        self._want_lockstep = is_sim if lockstep is None else lockstep
+        self._want_sim_stat = is_sim if sim_stat is None else sim_stat
+        self._want_encoder = encoder
+        self._enable_motors = enable_motors
+        self.link_timeout_s = link_timeout_s
+        self.connect_timeout_s = connect_timeout_s
+        self.tcp_connect_timeout_s = tcp_connect_timeout_s
+        self.auto_reconnect = auto_reconnect
+        self.reconnect_initial_s = reconnect_initial_s
+        self.reconnect_max_s = reconnect_max_s
+        self.max_reconnect_attempts = max_reconnect_attempts
+        base = timing or cs.SessionTiming()
+        self._timing = replace(base, sip_timeout_s=link_timeout_s)
+        self._robot_id = robot_id
+        self._sim_overrides = sim_overrides
+
+        self._lock = threading.RLock()
+        self._cond = threading.Condition(self._lock)
+        self._queue: deque[RobotState] = deque()
+        self._queue_size = queue_size
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._transport: Transport | None = None
+        self._session: cs.ClientSession | None = None
+        self._sim: Any = None
+        self._tcp_target: RobotAddress | None = None
+        self._link_state = "closed"
+        self._loss_reason = ""
+        self._loss_unreported = False
+        self._connect_error: PatrolbotError | None = None
+        self._connected_evt = False
+        self.info: RobotInfo | None = None
+        self.params: RobotParams | None = params
+        self._decoder: StateDecoder | None = None
+        self._odom: EncoderOdometry | None = None
+        self._limits: _Limits | None = None
+        self.latest: RobotState | None = None
+        self._pending: tuple[StandardSip, bytes, float] | None = None
+        self._pending_t = 0.0
+        self._fresh_enc: tuple[int, int] | None = None
+        self._fresh_truth: Truth | None = None
+        self._seen_enc = False
+        self._seen_sim = False
+        self._pend_enc: tuple[int, int] | None = None
+        self._pend_truth: Truth | None = None
+        self._extras_after = False
+        self._rate = RateMeter()
+        self._sips = 0
+        self._last_sip_t: float | None = None
+        self._reconnects = 0
+        self._refused = 0
+        self._clipped = 0
+        self._missed = 0
+        self._prev_counters = (0, 0, 0)  # packets, checksum errors, dropped bytes of earlier sessions
+        self._motors_wanted = enable_motors
+        self._enable_seq = 0
+        self._warn = _RateLimitedWarning()
+
+    # ---- lifecycle ---------------------------------------------------------------------------
+
+    def __enter__(self) -> Robot:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def connect(self) -> RobotInfo:
+        """Open the link and run the handshake; UnavailableError / ConfigError on failure."""
+        if self._thread is not None:
+            raise PatrolbotError("already connected (call close() first)")
+        self._stop.clear()
+        try:
+            if self.address.kind == "sim":
+                from .simlink import SimLink
+
+                self._sim = SimLink(self.address.scenario, overrides=self._sim_overrides)
+                self._tcp_target = parse_robot(self._sim.start())
+            else:
+                self._tcp_target = self.address
+            self._start_session(first=True)
+            self._thread = threading.Thread(target=self._run, name="patrolbot-io", daemon=True)
+            self._thread.start()
+            self._wait_connected(self.connect_timeout_s)
+        except BaseException:
+            self._teardown()
+            raise
+        assert self.info is not None
+        return self.info
+
+    def close(self) -> None:
+        """Stop (VEL 0, RVEL 0), ENABLE 0, CLOSE 1, then release the link. Safe to call twice."""
+        with self._lock:
+            sess = self._session
+            if sess is not None and self._transport is not None and not sess.closed:
+                sess.close(time.monotonic())
+                self._flush_quiet()
+        deadline = time.monotonic() + self._timing.close_gap_s + 0.5
+        while self._thread is not None and self._thread.is_alive() and time.monotonic() < deadline:
+            with self._lock:
+                if self._session is None or self._session.closed or self._link_state != "connected":
+                    break
+            time.sleep(POLL_S)
+        self._teardown()
+
+    def _teardown(self) -> None:
+        self._stop.set()
+        t, self._thread = self._thread, None
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout=2.0)
+        with self._cond:
+            self._close_transport()
+            self._link_state = "closed"
+            self._cond.notify_all()
+        sim, self._sim = self._sim, None
+        if sim is not None:
+            sim.stop()
+
+    # ---- states ------------------------------------------------------------------------------
+
+    def next_state(self, timeout: float = 1.0) -> RobotState:
+        """The next state, exactly once per SIP. LinkError if the link is lost or nothing arrives."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            if self._queue:
+                return self._queue.popleft()
+            if self._loss_unreported:
+                self._loss_unreported = False
+                raise LinkError(f"link to {self.robot} lost: {self._loss_reason}")
+            if self._link_state == "closed":
+                raise LinkError(f"not connected to {self.robot}")
+            sess = self._session
+            if (self._link_state == "connected" and sess is not None and sess.lockstep
+                    and sess.steps_outstanding <= 0):
+                sess.step(time.monotonic(), 1)
+                self._flush_quiet()
+            while not self._queue:
+                left = deadline - time.monotonic()
+                if self._loss_unreported:
+                    self._loss_unreported = False
+                    raise LinkError(f"link to {self.robot} lost: {self._loss_reason}")
+                if self._link_state == "closed":
+                    raise LinkError(f"not connected to {self.robot}")
+                if left <= 0:
+                    raise LinkError(f"no SIP from {self.robot} within {timeout:g} s ({self._link_state})")
+                self._cond.wait(min(left, 0.05))
+            return self._queue.popleft()
+
+    def states(self, timeout: float = 1.0) -> Iterator[RobotState]:
+        """Iterate over states until the link is lost or closed (raises LinkError then)."""
+        while True:
+            yield self.next_state(timeout)
+
+    @property
+    def health(self) -> LinkHealth:
+        with self._lock:
+            now = time.monotonic()
+            r = self._session.reader if self._session else None
+            p0, c0, d0 = self._prev_counters
+            return LinkHealth(
+                state=self._link_state, sip_rate_hz=self._rate.rate(now),
+                last_sip_age_s=None if self._last_sip_t is None else now - self._last_sip_t,
+                sips=self._sips, packets=p0 + (r.packets if r else 0),
+                checksum_errors=c0 + (r.checksum_errors if r else 0),
+                dropped_bytes=d0 + (r.dropped_bytes if r else 0),
+                reconnects=self._reconnects, refused_commands=self._refused,
+                clipped_commands=self._clipped, missed_states=self._missed,
+                baud=self._session.baud if self._session else None,
+            )
+
+    @property
+    def connected(self) -> bool:
+        return self._link_state == "connected"
+
+    # ---- commands ----------------------------------------------------------------------------
+
+    def vel(self, mm_s: float) -> bool:
+        """Translational velocity (VEL, mm/s), held and re-sent."""
+        v = self._clip("vel", mm_s, self._lim().trans_max, "mm/s")
+        return self._do(lambda s, now: s.hold(cs.VEL, _round(v), now), motion=True)
+
+    def rotvel(self, deg_s: float) -> bool:
+        """Rotational velocity (RVEL, deg/s, + ccw), held and re-sent."""
+        w = self._clip("rotvel", deg_s, self._lim().rot_max, "deg/s")
+        return self._do(lambda s, now: s.hold(cs.RVEL, _round(w), now), motion=True)
+
+    def vel_rotvel(self, mm_s: float, deg_s: float) -> bool:
+        """VEL and RVEL together (same cycle)."""
+        lim = self._lim()
+        v = self._clip("vel", mm_s, lim.trans_max, "mm/s")
+        w = self._clip("rotvel", deg_s, lim.rot_max, "deg/s")
+
+        def go(s: cs.ClientSession, now: float) -> None:
+            s.hold(cs.VEL, _round(v), now)
+            s.hold(cs.RVEL, _round(w), now)
+
+        return self._do(go, motion=True)
+
+    def vel2(self, left_mm_s: float, right_mm_s: float) -> bool:
+        """Per-wheel velocities (VEL2, in Vel2Divisor units: 20 mm/s on patrolbot-sh)."""
+        lim = self._lim()
+        div = self._params().client.vel2_divisor
+        wheel_max = min(lim.trans_max, 127 * div)
+        left = self._clip("vel2", left_mm_s, wheel_max, "mm/s")
+        right = self._clip("vel2", right_mm_s, wheel_max, "mm/s")
+        value = vel2_value(left, right, div)
+        return self._do(lambda s, now: s.hold(cs.VEL2, value, now), motion=True)
+
+    def wheel_speeds(self, omega_r: float, omega_l: float) -> bool:
+        """Wheel angular speeds (rad/s) -> VEL2 with v = R omega (the paper's (30) read backwards)."""
+        r_mm = self._params().physical.wheel_radius_m * 1000.0
+        return self.vel2(omega_l * r_mm, omega_r * r_mm)
+
+    def stop(self) -> bool:
+        """VEL 0 + RVEL 0 at once (ARIA's stop), then held; motors stay enabled."""
+
+        def go(s: cs.ClientSession, now: float) -> None:
+            s.hold(cs.VEL, 0, now, force=True)
+            s.hold(cs.RVEL, 0, now, force=True)
+
+        return self._do(go, motion=False)
+
+    def estop(self) -> bool:
+        """Emergency stop at maximum deceleration (ESTOP); held setpoints become 0."""
+
+        def go(s: cs.ClientSession, now: float) -> None:
+            s.release(cs.VEL, cs.RVEL, cs.VEL2, cs.ROTATE)
+            s.send(cs.ESTOP, 1, now)
+            s.hold(cs.VEL, 0, now)
+            s.hold(cs.RVEL, 0, now)
+
+        return self._do(go, motion=False)
+
+    def enable(self, on: bool = True) -> bool:
+        """Motor power on/off (ENABLE 1/0)."""
+
+        def go(s: cs.ClientSession, now: float) -> None:
+            s.send(cs.ENABLE, 1 if on else 0, now)
+            self._motors_wanted = on
+            self._enable_seq = self._decoder.seq if self._decoder else 0
+
+        return self._do(go, motion=False)
+
+    def set_accel(self, trans_mm_s2: float | None = None, decel_mm_s2: float | None = None,
+                  rot_deg_s2: float | None = None, rot_decel_deg_s2: float | None = None) -> bool:
+        """SETA +accel / -decel, SETRA +accel / -decel, clipped to the firmware's tops."""
+        lim = self._lim()
+        cmds: list[tuple[int, int]] = []
+        for val, cmd, sign, top, what in (
+            (trans_mm_s2, cs.SETA, 1, lim.trans_accel_top, "accel"),
+            (decel_mm_s2, cs.SETA, -1, lim.trans_accel_top, "decel"),
+            (rot_deg_s2, cs.SETRA, 1, lim.rot_accel_top, "rot accel"),
+            (rot_decel_deg_s2, cs.SETRA, -1, lim.rot_accel_top, "rot decel"),
+        ):
+            if val is None:
+                continue
+            v = max(1, _round(self._clip(what, abs(val), top, "per s^2")))
+            cmds.append((cmd, sign * v))
+        return self._do(lambda s, now: [s.send(c, a, now) for c, a in cmds], motion=False)
+
+    def set_max(self, trans_mm_s: float | None = None, rot_deg_s: float | None = None) -> bool:
+        """SETV / SETRV: current maximum speeds (clipped to the tops); later commands clip to these."""
+        lim = self._lim()
+        cmds: list[tuple[int, int]] = []
+        if trans_mm_s is not None:
+            lim.trans_max = max(1, _round(self._clip("max vel", abs(trans_mm_s), lim.trans_top, "mm/s")))
+            cmds.append((cs.SETV, int(lim.trans_max)))
+        if rot_deg_s is not None:
+            lim.rot_max = max(1, _round(self._clip("max rotvel", abs(rot_deg_s), lim.rot_top, "deg/s")))
+            cmds.append((cs.SETRV, int(lim.rot_max)))
+        return self._do(lambda s, now: [s.send(c, a, now) for c, a in cmds], motion=False)
+
+    def head(self, deg: float) -> bool:
+        """Turn to an absolute heading (HEAD, degrees in the firmware's odometry frame, + ccw)."""
+        h = _round(math.degrees(math.atan2(math.sin(math.radians(deg)), math.cos(math.radians(deg)))))
+
+        def go(s: cs.ClientSession, now: float) -> None:
+            s.release(cs.RVEL, cs.VEL2, cs.ROTATE)
+            s.send(cs.HEAD, h, now)
+
+        return self._do(go, motion=True)
+
+    def move(self, mm: float) -> bool:
+        """Drive a distance (MOVE, mm, + forward) at up to the SETV speed; PULSE keeps the link alive."""
+        d = _round(self._clip("move", mm, MOVE_LIMIT_MM, "mm"))
+
+        def go(s: cs.ClientSession, now: float) -> None:
+            s.release(cs.VEL, cs.RVEL, cs.VEL2, cs.ROTATE)
+            s.send(cs.MOVE, d, now)
+
+        return self._do(go, motion=True)
+
+    def rotate(self, deg_s: float) -> bool:
+        """Rotational velocity via ROTATE (ArCommands: a duplicate of RVEL), held and re-sent."""
+        w = self._clip("rotate", deg_s, self._lim().rot_max, "deg/s")
+
+        def go(s: cs.ClientSession, now: float) -> None:
+            s.release(cs.RVEL, cs.VEL2)
+            s.hold(cs.ROTATE, _round(w), now)
+
+        return self._do(go, motion=True)
+
+    def send_raw(self, cmd: int, arg: int | str | bytes | None = None) -> bool:
+        """Any other ARCOS command, one-shot (e.g. SONAR 0)."""
+        return self._do(lambda s, now: s.send(cmd, arg, now), motion=False)
+
+    # ---- command helpers ---------------------------------------------------------------------
+
+    def _params(self) -> RobotParams:
+        if self.params is None:
+            raise LinkError(f"not connected to {self.robot} (command refused, not queued)")
+        return self.params
+
+    def _lim(self) -> _Limits:
+        if self._limits is None:
+            raise LinkError(f"not connected to {self.robot} (command refused, not queued)")
+        return self._limits
+
+    def _clip(self, what: str, value: float, limit: float, unit: str) -> float:
+        if not math.isfinite(value):
+            raise ValueError(f"{what}: {value} is not a finite number")
+        if abs(value) > limit:
+            clipped = math.copysign(limit, value)
+            with self._lock:
+                self._clipped += 1
+            self._warn.warn(f"clip:{what}",
+                            f"{what} {value:g} {unit} clipped to {clipped:g} {unit} (robot limit)")
+            return clipped
+        return value
+
+    def _do(self, fn: Any, motion: bool) -> bool:
+        with self._lock:
+            sess = self._session
+            if self._link_state != "connected" or sess is None or not sess.connected:
+                raise LinkError(
+                    f"not connected to {self.robot} ({self._link_state}; command refused, not queued)")
+            if motion:
+                why = self._motion_blocked()
+                if why:
+                    self._refused += 1
+                    self._warn.warn(f"refuse:{why}", f"motion command ignored: {why}")
+                    return False
+            fn(sess, time.monotonic())
+            self._flush_quiet()
+            return True
+
+    def _motion_blocked(self) -> str:
+        st = self.latest
+        if st is not None and st.estop_pressed:
+            return "the e-stop button is pressed (release it, then enable the motors)"
+        if not self._motors_wanted:
+            return "motors are disabled (call enable(True))"
+        # Trust the SIP's motor flag only once it can reflect our last ENABLE 1.
+        if st is not None and not st.motors_enabled and st.seq >= self._enable_seq + 2:
+            return "motors are disabled on the robot (call enable(True))"
+        return ""
+
+    # ---- I/O thread --------------------------------------------------------------------------
+
+    def _start_session(self, first: bool) -> None:
+        assert self._tcp_target is not None
+        addr = self._tcp_target
+        transport = open_transport(addr, connect_timeout=self.tcp_connect_timeout_s)
+        p = self._fixed_params
+        opts = cs.SessionOptions(
+            serial=addr.kind == "serial", baud=addr.baud,
+            switch_to_baud=p.client.switch_to_baud if p else 0,
+            request_io=False,
+            request_encoder=self._want_encoder if self._want_encoder is not None else True,
+            sim_stat=self._want_sim_stat, lockstep=self._want_lockstep,
+            enable_motors=self._motors_wanted,
+        )
+        with self._cond:
+            if self._session is not None:
+                r = self._session.reader
+                p0, c0, d0 = self._prev_counters
+                self._prev_counters = (p0 + r.packets, c0 + r.checksum_errors, d0 + r.dropped_bytes)
+            self._transport = transport
+            self._session = cs.ClientSession(opts, self._timing)
+            self._session.start(time.monotonic())
+            self._link_state = "connecting"
+            self._connected_evt = False
+            self._connect_error = None
+            self._pending = None
+            self._fresh_enc = self._fresh_truth = self._pend_enc = self._pend_truth = None
+            if not first:
+                if self._decoder is not None:
+                    self._decoder.resync()
+                if self._odom is not None:
+                    self._odom.resync()
+
+    def _wait_connected(self, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            # On an error, also wait for the I/O thread to finish the clean CLOSE it started.
+            while not self._connected_evt and (self._connect_error is None or self._transport is not None):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self._connect_error = UnavailableError(
+                        f"{self.robot}: handshake did not finish within {timeout:g} s")
+                    break
+                self._cond.wait(min(left, 0.05))
+            err = self._connect_error
+        if err is not None:
+            raise err
+
+    def _run(self) -> None:
+        sel = selectors.DefaultSelector()
+        registered: Any = None
+        try:
+            while not self._stop.is_set():
+                tr = self._transport
+                if tr is None:
+                    if not self._reconnect_loop():
+                        break
+                    continue
+                if registered is not tr:
+                    for key in list(sel.get_map().values()):
+                        sel.unregister(key.fileobj)
+                    try:
+                        sel.register(tr.fileno(), selectors.EVENT_READ)
+                    except (LinkError, ValueError, OSError) as exc:
+                        self._lost(f"cannot wait on the link ({exc})")
+                        continue
+                    registered = tr
+                ready = sel.select(POLL_S)
+                with self._cond:
+                    if self._transport is not tr or self._session is None:
+                        continue
+                    sess = self._session
+                    now = time.monotonic()
+                    try:
+                        if ready:
+                            data = tr.read()
+                            if data:
+                                sess.receive_data(data, now)
+                        sess.poll(now)
+                        self._flush()
+                        self._handle_events(now)
+                        self._flush()
+                    except LinkError as exc:
+                        self._lost(str(exc))
+                        continue
+                    if self._pending is not None and now - self._pending_t > EXTRAS_WAIT_S:
+                        self._finalize_pending()
+                    if sess.closed and self._link_state != "connecting":
+                        self._link_state = "closed"
+                        self._cond.notify_all()
+                        break
+        finally:
+            sel.close()
+
+    def _flush(self) -> None:
+        sess, tr = self._session, self._transport
+        if sess is None or tr is None:
+            return
+        data = sess.data_to_send()
+        if data:
+            tr.write(data)
+
+    def _flush_quiet(self) -> None:
+        try:
+            self._flush()
+        except LinkError as exc:
+            self._lost(str(exc))
+
+    def _handle_events(self, now: float) -> None:
+        sess = self._session
+        assert sess is not None
+        while (ev := sess.next_event()) is not None:
+            if isinstance(ev, cs.PacketReceived):
+                self._on_packet(ev)
+            elif isinstance(ev, cs.Identified):
+                self._on_identified(ev, now)
+            elif isinstance(ev, cs.Connected):
+                self._on_connected(ev, now)
+            elif isinstance(ev, cs.HandshakeFailed):
+                self._connect_error = UnavailableError(f"{self.robot}: {ev.reason}")
+                self._close_transport()
+                self._link_state = "closed" if not self._reconnecting() else "lost"
+                self._cond.notify_all()
+            elif isinstance(ev, cs.SetBaud):
+                assert self._transport is not None
+                self._transport.set_baud(ev.baud)
+                log.info("%s: now at %d baud", self.robot, ev.baud)
+            elif isinstance(ev, cs.SendAtBauds):
+                self._baud_sweep(ev)
+            elif isinstance(ev, cs.LinkLost):
+                self._lost(ev.reason)
+            elif isinstance(ev, cs.Closed):
+                if self._connect_error is not None:
+                    self._close_transport()
+                    self._cond.notify_all()
+
+    def _reconnecting(self) -> bool:
+        return self.info is not None and self.auto_reconnect
+
+    def _on_identified(self, ev: cs.Identified, now: float) -> None:
+        sess = self._session
+        assert sess is not None
+        if self._fixed_params is not None:
+            params = self._fixed_params
+        else:
+            try:
+                params = params_for_subclass(ev.subclass)
+            except ConfigError as exc:
+                self._connect_error = ConfigError(f"{self.robot}: robot {ev.name!r}: {exc}")
+                sess.close(now, "unknown subclass")
+                return
+        self.params = params
+        want_enc = params.client.request_encoder_packets if self._want_encoder is None else self._want_encoder
+        sess.opt = replace(
+            sess.opt, request_io=False, request_encoder=want_enc,
+            switch_to_baud=params.client.switch_to_baud if sess.opt.serial else 0,
+        )
+        log.info("%s: %s (%s / %s)", self.robot, ev.name, ev.robot_class, ev.subclass)
+
+    def _on_connected(self, ev: cs.Connected, now: float) -> None:
+        params = self.params
+        assert params is not None
+        cfg = ev.config
+        c = params.client
+        ticks = float(cfg.ticks_mm) if cfg is not None and cfg.ticks_mm > 0 else c.ticks_mm
+        if self._decoder is None:
+            self._decoder = StateDecoder(c, self.pose_source)
+        if self._odom is None:
+            self._odom = EncoderOdometry(ticks, params.physical.half_track_m)
+        else:
+            self._odom.ticks_per_mm = ticks
+        self._limits = _limits_from(params, cfg)
+        serial = cfg.serial if cfg is not None and cfg.serial else None
+        rid = self._robot_id or (serial or ev.name or "robot").lower()
+        self.info = RobotInfo(self.robot, rid, ev.name, ev.robot_class, ev.subclass, serial, cfg, params,
+                              ev.lockstep, ev.baud, ticks)
+        if self._want_lockstep and not ev.lockstep:
+            log.info("%s: lockstep refused by the server; running in real time", self.robot)
+        if cfg is not None:
+            log.info("%s: firmware %s, serial %s, TicksMM %d, RevCount %d, SIP %d ms, watchdog %d ms",
+                     self.robot, cfg.firmware_version, cfg.serial, cfg.ticks_mm, cfg.rev_count,
+                     cfg.sip_cycle, cfg.watchdog)
+        self._enable_seq = self._decoder.seq
+        if self._link_state in ("connecting", "lost") and self.latest is not None:
+            self._reconnects += 1
+            log.warning("%s: reconnected (%d)", self.robot, self._reconnects)
+        self._link_state = "connected"
+        self._connected_evt = True
+        self._loss_unreported = False
+        self._cond.notify_all()
+
+    def _on_packet(self, ev: cs.PacketReceived) -> None:
+        if self._link_state != "connected":
+            return
+        pt = ev.ptype
+        try:
+            if cs.is_sip(pt):
+                sip = StandardSip.decode(ev.body)
+                if self._pending is not None:
+                    self._finalize_pending()
+                self._pending = (sip, ev.body, ev.now)
+                self._pending_t = ev.now
+                self._sips += 1
+                self._last_sip_t = ev.now
+                self._rate.add(ev.now)
+                if not self._extras_after:  # this server sends ENCODER/SIMSTAT before the SIP
+                    self._pend_enc, self._pend_truth = self._fresh_enc, self._fresh_truth
+                self._fresh_enc = self._fresh_truth = None
+            elif pt == cs.T_ENCODER:
+                enc = EncoderPacket.decode(ev.body)
+                self._seen_enc = True
+                self._on_extra("enc", (enc.left, enc.right))
+            elif pt == cs.T_SIMSTAT:
+                self._seen_sim = True
+                self._on_extra("truth", truth_from_simstat(SimStat.decode(ev.body)))
+            else:
+                return
+        except ValueError as exc:  # ProtocolError: a malformed packet is counted, not fatal
+            self._warn.warn("bad-packet", f"{self.robot}: ignoring malformed packet 0x{pt:02X}: {exc}")
+            return
+        if self._pending is not None and self._extras_complete():
+            self._finalize_pending()
+
+    def _on_extra(self, kind: str, value: Any) -> None:
+        """ENCODER/SIMSTAT belong to the SIP they follow (ARCOS, lockstep) or, if sent first, precede."""
+        if self._pending is not None:
+            self._extras_after = True
+            if kind == "enc":
+                self._pend_enc = value
+            else:
+                self._pend_truth = value
+        elif self._extras_after:
+            if kind == "enc" and self._odom is not None:
+                self._odom.update(*value)  # late companion: keep the odometry, skip the pairing
+        elif kind == "enc":
+            self._fresh_enc = value
+        else:
+            self._fresh_truth = value
+
+    def _extras_complete(self) -> bool:
+        sess = self._session
+        if sess is None:
+            return True
+        early = self._sips <= 5  # until a stream has shown up, give it a few cycles to do so
+        want_enc = sess.opt.request_encoder and (self._seen_enc or early)
+        want_sim = sess.opt.sim_stat and (self._seen_sim or early)
+        return ((not want_enc or self._pend_enc is not None)
+                and (not want_sim or self._pend_truth is not None))
+
+    def _finalize_pending(self) -> None:
+        assert self._pending is not None and self._decoder is not None
+        sip, raw, t = self._pending
+        self._pending = None
+        enc, truth = self._pend_enc, self._pend_truth
+        self._pend_enc = self._pend_truth = None
+        enc_pose = None
+        if enc is not None and self._odom is not None:
+            enc_pose = self._odom.update(*enc)
+        elif self._odom is not None and self._seen_enc:
+            enc_pose = self._odom.pose
+        st = self._decoder.decode(sip, raw, t, enc, enc_pose, truth)
+        self.latest = st
+        if len(self._queue) >= self._queue_size:
+            self._queue.popleft()
+            self._missed += 1
+        self._queue.append(st)
+        self._cond.notify_all()
+
+    def _baud_sweep(self, ev: cs.SendAtBauds) -> None:
+        tr = self._transport
+        if tr is None or tr.kind != "serial":
+            return
+        for b in ev.bauds:
+            tr.set_baud(b)
+            tr.write(ev.data)
+            time.sleep(0.003)
+        tr.set_baud(ev.restore)
+
+    def _lost(self, reason: str) -> None:
+        with self._cond:
+            if self._link_state in ("lost", "closed") and self._transport is None:
+                return
+            was_connected = self._link_state == "connected"
+            if self._pending is not None:
+                self._finalize_pending()
+            self._close_transport()
+            if not was_connected and not self._reconnecting():
+                self._connect_error = self._connect_error or UnavailableError(f"{self.robot}: {reason}")
+                self._link_state = "closed"
+            else:
+                self._link_state = "lost"
+                if was_connected:
+                    self._loss_reason = reason
+                    self._loss_unreported = True
+                    if self.latest is not None:
+                        self.latest = replace(self.latest, stale=True)
+                    log.warning("%s: link lost: %s", self.robot, reason)
+            self._cond.notify_all()
+
+    def _close_transport(self) -> None:
+        tr, self._transport = self._transport, None
+        if tr is not None:
+            tr.close()
+
+    def _reconnect_loop(self) -> bool:
+        """Called by the I/O thread with no transport: reconnect with backoff, or end the thread."""
+        if not self.auto_reconnect or self.info is None or self._link_state == "closed":
+            with self._cond:
+                if self._link_state != "lost":
+                    self._link_state = "closed"
+                self._cond.notify_all()
+            return False
+        delay = self.reconnect_initial_s
+        attempts = 0
+        while not self._stop.is_set():
+            if self._stop.wait(delay):
+                return False
+            attempts += 1
+            try:
+                self._start_session(first=False)
+                return True
+            except UnavailableError as exc:
+                log.info("%s: reconnect attempt %d failed: %s", self.robot, attempts, exc)
+            if self.max_reconnect_attempts and attempts >= self.max_reconnect_attempts:
+                with self._cond:
+                    self._link_state = "closed"
+                    self._cond.notify_all()
+                return False
+            delay = min(delay * 2, self.reconnect_max_s)
+        return False
+
+
+def _round(x: float) -> int:
+    """ARIA's rounding (floor(x + 0.49)), as the firmware units are integers."""
+    return int(math.floor(x + 0.49))
+
+
+def _limits_from(params: RobotParams, cfg: Any | None) -> _Limits:
+    c = params.client
+    if cfg is not None and cfg.trans_vel_top > 0 and cfg.rot_vel_top > 0:
+        tt, rt = float(cfg.trans_vel_top), float(cfg.rot_vel_top)
+        tm = float(cfg.trans_vel_max) if 0 < cfg.trans_vel_max <= tt else tt
+        rm = float(cfg.rot_vel_max) if 0 < cfg.rot_vel_max <= rt else rt
+        ta = float(cfg.trans_accel_top) if cfg.trans_accel_top > 0 else c.max_accel_mm_s2
+        ra = float(cfg.rot_accel_top) if cfg.rot_accel_top > 0 else c.max_rot_accel_deg_s2
+        return _Limits(tt, rt, tm, rm, ta, ra)
+    return _Limits(c.max_velocity_mm_s, c.max_rot_velocity_deg_s, c.max_velocity_mm_s,
+                   c.max_rot_velocity_deg_s, c.max_accel_mm_s2, c.max_rot_accel_deg_s2)
