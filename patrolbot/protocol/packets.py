@@ -635,5 +635,6 @@ def decode_server_packet(body: bytes) -> ServerPacket:
     return dec(body)
 
 
+CONFIG_FIELDS = _CONFIG_FIELDS  # (name, struct code or "s") in wire order, for tools and tests
 CONFIG_FIELD_NAMES = tuple(name for name, _ in _CONFIG_FIELDS)
 assert CONFIG_FIELD_NAMES == tuple(f.name for f in fields(ConfigPacket)), "CONFIG field table out of sync"
