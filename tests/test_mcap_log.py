@@ -10,14 +10,13 @@ import pytest
 from mcap.reader import make_reader
 from mcap.records import Chunk
 from mcap.stream_reader import StreamReader
+from test_telemetry_records import sample_payloads
 
 from patrolbot.cli import main
 from patrolbot.telemetry import records as r
 from patrolbot.telemetry.bus import TelemetryBus
 from patrolbot.telemetry.mcap_log import CHUNK_LIMIT, McapLogger, log_info, read_log
 from patrolbot.telemetry.recover import recover, scan
-
-from test_telemetry_records import sample_payloads
 
 T0 = 1_765_000_000_000_000_000
 

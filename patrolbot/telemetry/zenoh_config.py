@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,20 @@ from ..paths import configs_dir
 
 ENV_VAR = "ZENOH_CONFIG"
 PROFILES = ("default", "lan", "secured")
+
+
+_SOURCE_LOC = re.compile(r"\s+at\s+\S+\.rs:\d+\.?")
+_JSON5_MSG = re.compile(r'msg: "(.*?)", location')
+
+
+def zenoh_message(exc: BaseException) -> str:
+    """zenoh's error text on one line, without Rust source locations."""
+    text = str(exc)
+    m = _JSON5_MSG.search(text)
+    if m:
+        text = m.group(1)
+    text = _SOURCE_LOC.sub("", text)
+    return " ".join(text.split()).rstrip(" .!") or type(exc).__name__
 
 
 def profile_path(name: str) -> Path:
@@ -37,14 +52,15 @@ def _load(path: str | os.PathLike[str]) -> zenoh.Config:
     try:
         return zenoh.Config.from_file(str(p))
     except zenoh.ZError as exc:
-        raise ConfigError(f"{p}: invalid zenoh config: {exc}") from None
+        raise ConfigError(f"{p}: invalid zenoh config: {zenoh_message(exc)}") from None
 
 
 def _insert(conf: zenoh.Config, key: str, value: Any, where: str) -> None:
     try:
         conf.insert_json5(key, json.dumps(value))
     except zenoh.ZError as exc:
-        raise ConfigError(f"{where}: invalid zenoh setting {key}={json.dumps(value)}: {exc}") from None
+        raise ConfigError(
+            f"{where}: invalid zenoh setting {key}={json.dumps(value)}: {zenoh_message(exc)}") from None
 
 
 def zenoh_config(config_file: str | os.PathLike[str] | None = None, connect: Iterable[str] = (),

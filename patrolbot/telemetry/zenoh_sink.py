@@ -15,6 +15,7 @@ import zenoh
 
 from ..errors import UnavailableError
 from .records import ROOT, Record, check_robot_id
+from .zenoh_config import zenoh_message
 
 log = logging.getLogger(__name__)
 
@@ -24,7 +25,7 @@ def open_session(conf: zenoh.Config) -> zenoh.Session:
     try:
         return zenoh.open(conf)
     except zenoh.ZError as exc:
-        raise UnavailableError(f"cannot open zenoh session: {exc}") from None
+        raise UnavailableError(f"cannot open zenoh session: {zenoh_message(exc)}") from None
 
 
 class ZenohSink:
