@@ -367,7 +367,7 @@ class Firmware:
             lat_vel=0,
             temperature=-128,
             state_of_charge=self.state_of_charge,
-            uctime=int(self.now * 1e6) & 0xFFFFFFFF,
+            uctime=int(round(self.now * 1e6)) & 0xFFFFFFFF,
         )
 
     @staticmethod

@@ -20,6 +20,8 @@ TRANS_VEL, TRANS_MOVE = 0, 1  # translation channel: velocity or MOVE (position)
 ROT_VEL, ROT_HEAD = 0, 1  # rotation channel: velocity or HEAD (heading) mode
 _MOVE_DONE_M = 0.0005  # MOVE finished within 0.5 mm of the goal
 _HEAD_DONE_RAD = math.radians(0.05)
+_POS_GAIN = 6.0  # 1/s: MOVE/HEAD end their approach exponentially
+_WHEEL_LAG_S = 0.08  # about the PI loops' lag behind the setpoint
 _REST = 1e-4  # below this (m/s, rad/s) an idle robot is snapped to an exact rest
 _COULOMB_SLOPE = 1.0 / 0.05  # full Coulomb torque from 0.05 rad/s of wheel speed on
 
@@ -215,21 +217,26 @@ class Plant:
                 else:
                     if tmode == TRANS_MOVE:
                         rem = self.move_goal - os_
-                        if abs(rem) < _MOVE_DONE_M:
+                        if abs(rem) < _MOVE_DONE_M and abs(v) < 0.002:
                             tmode = TRANS_VEL
                             tgt_v = tv = 0.0
                         else:
-                            tv = min(self.move_speed, math.sqrt(2.0 * self.dec_v * abs(rem)))
+                            # braking curve, and a linear end so the lag of the wheels cannot overshoot
+                            rem -= v * _WHEEL_LAG_S  # where the lagging wheels will really stop
+                            tv = min(self.move_speed, math.sqrt(2.0 * self.dec_v * abs(rem)),
+                                     _POS_GAIN * abs(rem))
                             tv = tv if rem > 0 else -tv
                     else:
                         tv = tgt_v
                     if rmode == ROT_HEAD:
                         rem = self.head_goal - oth
-                        if abs(rem) < _HEAD_DONE_RAD:
+                        if abs(rem) < _HEAD_DONE_RAD and abs(w) < 0.005:
                             rmode = ROT_VEL
                             tgt_w = tw = 0.0
                         else:
-                            tw = min(self.head_speed, math.sqrt(2.0 * self.dec_w * abs(rem)))
+                            rem -= w * _WHEEL_LAG_S
+                            tw = min(self.head_speed, math.sqrt(2.0 * self.dec_w * abs(rem)),
+                                     _POS_GAIN * abs(rem))
                             tw = tw if rem > 0 else -tw
                     else:
                         tw = tgt_w
