@@ -1,0 +1,61 @@
+"""Shared CLI helpers for subcommands that talk to a robot: the ROBOT argument and opening it."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Any
+
+from ..errors import UsageError
+
+ROBOT_HELP = (
+    "robot string: /dev/ttyUSB0, serial:///dev/ttyUSB0?baud=38400, tcp://HOST:PORT, "
+    "or sim://[SCENARIO] (an emulator started in-process)"
+)
+
+
+def add_robot_argument(parser: argparse.ArgumentParser, *, positional: bool = True) -> None:
+    """Add ROBOT plus --baud, --timeout, --robot-id, --pose-source, --link-timeout."""
+    if positional:
+        parser.add_argument("robot", metavar="ROBOT", help=ROBOT_HELP)
+    else:
+        parser.add_argument("--robot", required=True, metavar="ROBOT", help=ROBOT_HELP)
+    parser.add_argument("--baud", type=int, default=None,
+                        help="serial baud rate to start at (default 9600, or the robot string's ?baud=)")
+    parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
+                        help="give up connecting after S seconds (default 10)")
+    parser.add_argument("--robot-id", default=None,
+                        help="robot id for topics and logs (default: CONFIG serial or SYNC2 name, "
+                             "lower-cased)")
+    parser.add_argument("--pose-source", choices=("sip", "encoder"), default="sip",
+                        help="pose from the SIP odometry (default) or from the encoder-tick estimator")
+    parser.add_argument("--link-timeout", type=float, default=0.5, metavar="S",
+                        help="link lost after S seconds without a SIP (default 0.5)")
+
+
+def open_robot_from_args(args: argparse.Namespace, **kwargs: Any):
+    """Create and connect a `Robot` from the arguments of `add_robot_argument` (extra kwargs passed on)."""
+    from ..robot import Robot
+
+    timeout = float(args.timeout)
+    if not math.isfinite(timeout) or timeout <= 0:
+        raise UsageError(f"--timeout must be a positive number of seconds, got {args.timeout}")
+    link_timeout = float(getattr(args, "link_timeout", 0.5))
+    if not math.isfinite(link_timeout) or link_timeout <= 0:
+        raise UsageError(f"--link-timeout must be positive, got {link_timeout}")
+    robot = Robot(
+        args.robot, baud=args.baud, robot_id=getattr(args, "robot_id", None),
+        pose_source=getattr(args, "pose_source", "sip"), link_timeout_s=link_timeout,
+        connect_timeout_s=timeout, tcp_connect_timeout_s=min(3.0, timeout), **kwargs,
+    )
+    robot.connect()
+    return robot
+
+
+def config_dict(config: Any) -> dict[str, Any] | None:
+    """A CONFIG packet as a plain JSON-able dict (None stays None)."""
+    if config is None:
+        return None
+    import dataclasses
+
+    return {k: v for k, v in dataclasses.asdict(config).items()}

@@ -1,0 +1,120 @@
+"""`patrolbot drive ROBOT (--vel MM_S [--rotvel DEG_S] | --wheels L,R) --duration S [--json]`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from ..errors import LinkError, UsageError
+from ._common import add_robot_argument, open_robot_from_args
+
+SETTLE_S = 3.0  # robot-time allowance to come to rest after the stop
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "drive", help="drive a robot for a while, stop, report the pose change",
+        description="Drive with VEL/RVEL or VEL2 for --duration seconds (robot time), stop, wait for rest, "
+                    "report start and final pose and the distance travelled. Ctrl-C stops the robot.",
+        epilog="examples:\n  patrolbot drive sim:// --vel 300 --duration 2\n"
+               "  patrolbot drive tcp://127.0.0.1:8101 --vel 200 --rotvel 10 --duration 3 --json\n"
+               "  patrolbot drive /dev/ttyUSB0 --wheels 200,400 --duration 1",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_robot_argument(p)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--vel", type=float, metavar="MM_S", help="translational velocity, mm/s")
+    g.add_argument("--wheels", metavar="L,R", help="left,right wheel velocities, mm/s (VEL2)")
+    p.add_argument("--rotvel", type=float, default=0.0, metavar="DEG_S",
+                   help="rotational velocity with --vel, deg/s (+ ccw)")
+    p.add_argument("--duration", type=float, required=True, metavar="S", help="how long to drive, s")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=run)
+
+
+def _pose(state):
+    return state.pose  # the source chosen by --pose-source
+
+
+def _parse_wheels(text: str) -> tuple[float, float]:
+    try:
+        left, right = (float(v) for v in text.split(","))
+    except ValueError:
+        raise UsageError(f"--wheels {text!r}: expected L,R in mm/s, e.g. 200,400") from None
+    if not (math.isfinite(left) and math.isfinite(right)):
+        raise UsageError(f"--wheels {text!r}: values must be finite")
+    return left, right
+
+
+def run(args: argparse.Namespace) -> int:
+    if not math.isfinite(args.duration) or args.duration < 0:
+        raise UsageError(f"--duration must be >= 0 seconds, got {args.duration}")
+    wheels = _parse_wheels(args.wheels) if args.wheels is not None else None
+    if args.vel is not None and not (math.isfinite(args.vel) and math.isfinite(args.rotvel)):
+        raise UsageError("--vel and --rotvel must be finite numbers")
+    if wheels is not None and args.rotvel:
+        raise UsageError("--rotvel goes with --vel, not with --wheels")
+    robot = open_robot_from_args(args)
+    sips = 0
+    distance = 0.0
+    stopped = False
+    try:
+        start = robot.next_state(timeout=2.0)
+        prev = _pose(start)
+        t0 = start.robot_time
+        sent = (robot.vel2(*wheels) if wheels is not None else robot.vel_rotvel(args.vel, args.rotvel))
+        last = start
+        while last.robot_time - t0 < args.duration:
+            last = robot.next_state(timeout=2.0)
+            sips += 1
+            p = _pose(last)
+            distance += math.hypot(p.x - prev.x, p.y - prev.y)
+            prev = p
+        robot.stop()
+        t_stop = last.robot_time
+        while last.robot_time - t_stop < SETTLE_S:
+            last = robot.next_state(timeout=2.0)
+            sips += 1
+            p = _pose(last)
+            distance += math.hypot(p.x - prev.x, p.y - prev.y)
+            prev = p
+            if abs(last.v) < 0.002 and abs(last.w) < 0.005 and last.robot_time - t_stop > 0.15:
+                stopped = True
+                break
+        final = last
+        health = robot.health
+    except LinkError:
+        raise
+    finally:
+        robot.close()
+    sp, fp = _pose(start), _pose(final)
+    out = {
+        "robot": args.robot,
+        "robot_id": robot.info.robot_id if robot.info else None,
+        "command": ({"wheels_mm_s": list(wheels)} if wheels is not None
+                    else {"vel_mm_s": args.vel, "rotvel_deg_s": args.rotvel}),
+        "accepted": bool(sent),
+        "duration_s": args.duration,
+        "start": {"x": sp.x, "y": sp.y, "theta": sp.theta},
+        "final": {"x": fp.x, "y": fp.y, "theta": fp.theta},
+        "distance_m": distance,
+        "stopped": stopped,
+        "pose_source": args.pose_source,
+        "truth_final": (None if final.truth is None
+                        else {"x": final.truth.x, "y": final.truth.y, "theta": final.truth.theta}),
+        "sips": sips,
+        "checksum_errors": health.checksum_errors,
+    }
+    if args.json:
+        json.dump(out, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    if not sent:
+        print("warning: the robot refused the motion command (motors disabled or e-stop pressed)")
+    print(f"start   x {sp.x:+.3f} m  y {sp.y:+.3f} m  theta {math.degrees(sp.theta):+.1f} deg")
+    print(f"final   x {fp.x:+.3f} m  y {fp.y:+.3f} m  theta {math.degrees(fp.theta):+.1f} deg")
+    rest = "" if stopped else ", not yet at rest"
+    print(f"driven  {distance:.3f} m in {args.duration:g} s ({sips} SIPs){rest}")
+    return 0
