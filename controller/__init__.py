@@ -1,0 +1,7 @@
+"""The tracking controller: trajectories, pure control laws and metrics (the loop builds on these).
+
+* `controller.trajectory`: `load_trajectory(name_or_path, robot_limits=None) -> Reference`.
+* `controller.laws`: `make_law(name, gains=None, params=None)`, `State`, `ControlOutput`.
+* `controller.metrics`: `table2(...)`, `extended_metrics(...)`, `MetricsAccumulator`, `PAPER_BAR`.
+* `controller.gains`: `load_gains(law, name_or_path=None, ts=0.1)`.
+"""
