@@ -204,9 +204,13 @@ class Scenario:
 def check_scenario(sc: Scenario, phys: PhysicalParams, where: str) -> None:
     """Refuse uncertainties outside the paper's bounds unless allowed; alpha, beta must stay > 0."""
     u = sc.uncertainty
+    m_min = phys.mass_kg + u.delta_mass_kg.extremes()[0]
+    i_min = phys.inertia_kgm2 * (m_min / phys.mass_kg if u.inertia_scales_with_mass else 1.0)
+    if m_min <= 0 or i_min + u.delta_inertia_kgm2.extremes()[0] <= 0:
+        raise ConfigError(f"{where}: uncertainty: the offsets make the mass or inertia non-positive")
     dmin, dmax, bmin, bmax = u.delta_range(phys)
     if phys.alpha + dmin <= 0 or phys.beta + bmin <= 0:
-        raise ConfigError(f"{where}: uncertainty: the offsets make the mass or inertia non-positive")
+        raise ConfigError(f"{where}: uncertainty: the offsets make alpha or beta non-positive")
     if u.allow_out_of_bounds:
         return
     eps = 1e-9
