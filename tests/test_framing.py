@@ -176,6 +176,18 @@ def test_reader_waits_for_incomplete_packet_and_reset_counts_it() -> None:
     assert_accounted(r, [])
 
 
+def test_reader_flush_stalled_delivers_packets_inside_a_false_header() -> None:
+    r = PacketReader()
+    good = encode_packet(b"\x0b\x3b\x2c\x01")
+    assert r.feed(b"\xfa\xfb\xff" + good + b"\xfa\xfb\x40\x01") == []  # held back by FA FB FF
+    assert r.pending == 3 + len(good) + 4
+    assert r.flush_stalled() == [b"\x0b\x3b\x2c\x01"]
+    assert r.pending == 0 and r.dropped_bytes == 3 + 4
+    assert_accounted(r, [b"\x0b\x3b\x2c\x01"])
+    assert r.flush_stalled() == []
+    assert r.feed(good) == [b"\x0b\x3b\x2c\x01"]  # the reader carries on normally
+
+
 def test_reader_decode_rate() -> None:
     """Hot-path smoke check: 100k SIP-sized packets in 4 KiB chunks, well above 20k packets/s."""
     body = bytes.fromhex("33E803F4010004C800FA007D000000041F00000103DC05000000FF00FA0000B300000000008057")

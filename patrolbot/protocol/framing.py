@@ -68,6 +68,22 @@ class PacketReader:
         self.dropped_bytes += len(self._buf)
         self._buf.clear()
 
+    def flush_stalled(self) -> list[bytes]:
+        """Give up on the partial packet(s) buffered, e.g. after an inter-byte timeout.
+
+        A false ``FA FB FF`` would otherwise hold back later packets until 255 more bytes come.
+        Drops header bytes one header at a time and rescans, so complete packets inside the
+        stalled bytes are still returned; afterwards nothing is pending.
+        """
+        out: list[bytes] = []
+        buf = self._buf
+        while buf:
+            k = min(2, len(buf))
+            self.dropped_bytes += k
+            del buf[:k]
+            out += self.feed(b"")
+        return out
+
     def feed(self, data: bytes) -> list[bytes]:
         """Add received bytes; return the bodies of every packet completed by them, in order."""
         self.bytes_in += len(data)
