@@ -200,6 +200,8 @@ class Plant:
         slip_next = self._slip_next
         estop = self.estop_dec
         tql = tqr = 0.0
+        acc_v, dec_v, acc_w, dec_w = self.acc_v, self.dec_v, self.acc_w, self.dec_w
+        two_l_nom, two_lt = 2.0 * l_nom, 2.0 * lt
 
         for _ in range(n):
             if varies:
@@ -223,7 +225,7 @@ class Plant:
                         else:
                             # braking curve, and a linear end so the lag of the wheels cannot overshoot
                             rem -= v * _WHEEL_LAG_S  # where the lagging wheels will really stop
-                            tv = min(self.move_speed, math.sqrt(2.0 * self.dec_v * abs(rem)),
+                            tv = min(self.move_speed, math.sqrt(2.0 * dec_v * abs(rem)),
                                      _POS_GAIN * abs(rem))
                             tv = tv if rem > 0 else -tv
                     else:
@@ -235,7 +237,7 @@ class Plant:
                             tgt_w = tw = 0.0
                         else:
                             rem -= w * _WHEEL_LAG_S
-                            tw = min(self.head_speed, math.sqrt(2.0 * self.dec_w * abs(rem)),
+                            tw = min(self.head_speed, math.sqrt(2.0 * dec_w * abs(rem)),
                                      _POS_GAIN * abs(rem))
                             tw = tw if rem > 0 else -tw
                     else:
@@ -245,7 +247,7 @@ class Plant:
                     da_v = dd_v = top_dec_v
                     da_w = dd_w = top_dec_w
                 else:
-                    da_v, dd_v, da_w, dd_w = self.acc_v, self.dec_v, self.acc_w, self.dec_w
+                    da_v, dd_v, da_w, dd_w = acc_v, dec_v, acc_w, dec_w
                 if sp_v < tv:
                     sp_v += (da_v if sp_v >= 0.0 else dd_v) * h
                     if sp_v > tv:
@@ -326,7 +328,7 @@ class Plant:
             encl += el_m
             encr += er_m
             ds = 0.5 * (el_m + er_m)
-            dth = (er_m - el_m) / (2.0 * l_nom)
+            dth = (er_m - el_m) / two_l_nom
             mid = oth + 0.5 * dth
             ox += ds * math.cos(mid)
             oy += ds * math.sin(mid)
@@ -341,7 +343,7 @@ class Plant:
                 dl *= 1.0 + nl
                 dr *= 1.0 + nr
             vt = 0.5 * (dl + dr)
-            wt = (dr - dl) / (2.0 * lt)
+            wt = (dr - dl) / two_lt
             mid = th + 0.5 * wt * h
             c, s = math.cos(mid), math.sin(mid)
             x += vt * c * h
