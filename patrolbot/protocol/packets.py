@@ -122,6 +122,17 @@ _SIP_GROUPS: tuple[tuple[tuple[str, ...], struct.Struct], ...] = (
     (("flags3",), struct.Struct("<I")),
 )
 _SIP_EXT_NAMES = tuple(n for names, _ in _SIP_GROUPS for n in names)
+# Hot path: for every count of bytes left after the sonar list, one struct that reads all the
+# complete groups at once, plus the Nones for the absent fields.
+_SIP_EXT_BY_LEN: list[tuple[struct.Struct, tuple[None, ...]]] = []
+for _left in range(sum(st.size for _, st in _SIP_GROUPS) + 1):
+    _fmt, _size, _count = "<", 0, 0
+    for _names, _st in _SIP_GROUPS:
+        if _size + _st.size > _left:
+            break
+        _fmt, _size, _count = _fmt + _st.format[1:], _size + _st.size, _count + len(_names)
+    _SIP_EXT_BY_LEN.append((struct.Struct(_fmt), (None,) * (len(_SIP_EXT_NAMES) - _count)))
+del _left, _fmt, _size, _count, _names, _st
 _CORE_NAMES = (
     "x", "y", "th", "left_vel", "right_vel", "battery", "stall_bumpers", "control", "flags", "compass"
 )  # fmt: skip
@@ -223,13 +234,12 @@ class StandardSip:
         if e > n:
             raise ProtocolError(f"SIP sonar list truncated: {k} readings need {3 * k} bytes, {n - 20} left")
         sonar = tuple(_SONAR.iter_unpack(body[20:e])) if k else ()
-        ext: dict[str, int] = {}
-        for names, st in _SIP_GROUPS:
-            if e + st.size > n:
-                break  # absent, or a partial group that ARIA would reject: ignore the rest
-            ext.update(zip(names, st.unpack_from(body, e)))
-            e += st.size
-        return cls(x, y, th, lv, rv, batt, stall, control, flags, compass, sonar, ptype == SIP_MOVING, **ext)
+        # Complete groups only: a partial group (ARIA would reject it) and trailing bytes are ignored.
+        st, absent = _SIP_EXT_BY_LEN[min(n - e, len(_SIP_EXT_BY_LEN) - 1)]
+        return cls(
+            x, y, th, lv, rv, batt, stall, control, flags, compass, sonar, ptype == SIP_MOVING,
+            *st.unpack_from(body, e), *absent,
+        )  # fmt: skip
 
     # Bit fields (spec 4.3).
     @property
