@@ -10,7 +10,7 @@ import sys
 import time
 
 from patrolbot.cli import main
-from patrolbot.telemetry.mcap_log import read_log
+from patrolbot.telemetry.mcap_log import is_finished, read_log
 
 CHILD = r"""
 import sys, time
@@ -80,3 +80,58 @@ def test_kill_9_then_recover_keeps_old_messages(tmp_path, capsys):
     # what was kept is a gap-free prefix of what was written
     idx = [int(json.loads(d)["message"]) for topic, _, _, d in msgs if topic.endswith("/log")]
     assert idx == list(range(len(idx)))
+
+
+SIGNALLED = r"""
+import sys, time
+from patrolbot.cli import main
+import argparse
+
+def run(args):
+    from patrolbot.telemetry import records as r
+    from patrolbot.telemetry.bus import TelemetryBus
+    from patrolbot.telemetry.mcap_log import McapLogger
+    bus = TelemetryBus("emu0001", [McapLogger(args.path)])
+    try:
+        i = 0
+        while True:
+            t = time.time_ns()
+            bus.publish("log", r.log(t, 2, str(i)), t)
+            i += 1
+            if i == 20:
+                print("ready", flush=True)
+            time.sleep(0.002)
+    finally:
+        bus.close()
+
+import patrolbot.cli as cli
+orig = cli.build_parser
+def build_parser():
+    p = orig()
+    sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
+    s = sub.add_parser("writer"); s.add_argument("path"); s.set_defaults(func=run)
+    return p
+cli.build_parser = build_parser
+sys.exit(main(["writer", sys.argv[1]]))
+"""
+
+
+def test_sigterm_and_sigint_finish_the_file(tmp_path):
+    for sig, code in ((signal.SIGTERM, 143), (signal.SIGINT, 130)):
+        target = tmp_path / f"{sig.name}.mcap"
+        child = subprocess.Popen([sys.executable, "-c", SIGNALLED, str(target)], stdout=subprocess.PIPE,
+                                 text=True)
+        try:
+            assert child.stdout.readline().strip() == "ready"
+            time.sleep(0.2)
+            child.send_signal(sig)
+            assert child.wait(10) == code
+        finally:
+            child.kill()
+            child.wait(10)
+            child.stdout.close()
+        assert target.exists() and not (tmp_path / f"{sig.name}.mcap.active").exists()
+        assert is_finished(target)
+        msgs = list(read_log(target))
+        idx = [int(json.loads(d)["message"]) for *_, d in msgs]
+        assert len(idx) >= 20 and idx == list(range(len(idx)))
