@@ -271,6 +271,11 @@ class Firmware:
         return p.x, p.y, _wrap_pi(p.th)
 
     @property
+    def truth_velocity(self) -> tuple[float, float]:
+        """Ground-truth forward (m/s) and angular (rad/s) speed, slip included (push excluded)."""
+        return self.plant.truth_v, self.plant.truth_w
+
+    @property
     def odometry(self) -> tuple[float, float, float]:
         """The firmware's odometry x, y (m) and theta (rad, in (-pi, pi]), nominal geometry."""
         p = self.plant

@@ -73,6 +73,7 @@ class Plant:
         self.os = 0.0  # signed odometry path length (MOVE goals are measured on it)
         self.enc_left = self.enc_right = 0.0  # wheel contact distance without slip, nominal R (m)
         self.v = self.w = 0.0
+        self.truth_v = self.truth_w = 0.0  # ground speeds with slip (the last step's)
         self.sp_v = self.sp_w = 0.0
         self.target_v = self.target_w = 0.0
         self.trans_mode, self.rot_mode = TRANS_VEL, ROT_VEL
@@ -157,6 +158,7 @@ class Plant:
         # Fast path: a robot at rest with nothing to do stays exactly where it is.
         if self.at_rest() and self._targets_idle() and not self._disturbed(self.t, self.t + n * h):
             self.t += n * h
+            self.truth_v = self.truth_w = 0.0
             self.tq_left = self.tq_right = 0.0
             self.sat_time_left = self.sat_time_right = 0.0
             self.stall_left = self.stall_right = False
@@ -200,6 +202,7 @@ class Plant:
         slip_next = self._slip_next
         estop = self.estop_dec
         tql = tqr = 0.0
+        vt = wt = 0.0
         acc_v, dec_v, acc_w, dec_w = self.acc_v, self.dec_v, self.acc_w, self.dec_w
         two_l_nom, two_lt = 2.0 * l_nom, 2.0 * lt
 
@@ -373,6 +376,7 @@ class Plant:
         self.ox, self.oy, self.oth, self.os = ox, oy, oth, os_
         self.enc_left, self.enc_right = encl, encr
         self.v, self.w = v, w
+        self.truth_v, self.truth_w = vt, wt
         self.sp_v, self.sp_w = sp_v, sp_w
         self.int_left, self.int_right = il, ir
         self.tq_left, self.tq_right = tql, tqr

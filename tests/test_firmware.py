@@ -59,6 +59,7 @@ def test_vel_drives_and_the_sip_reports_it(params):
     assert (sip.left_vel, sip.right_vel) == (300, 300)
     assert sip.th == 0 and sip.rot_vel == 0
     assert sip.uctime == 6_000_000
+    assert b.fw.truth_velocity == (pytest.approx(0.3, abs=1e-3), pytest.approx(0.0, abs=1e-9))
     b.cmd(Cmd.VEL, 0)
     sip = b.run(1.5)
     assert sip.ptype == 0x32 and sip.left_vel == 0
@@ -478,3 +479,28 @@ def test_reset_is_power_on(params):
     b.fw.reset()
     assert b.fw.truth == (0.0, 0.0, 0.0) and b.fw.odometry == (0.0, 0.0, 0.0)
     assert not b.fw.motors_enabled
+
+
+def test_same_seed_same_run_with_slip_and_latency(params):
+    sc = load_scenario("realistic")
+    runs = []
+    for seed in (1, 1, 2):
+        b = Bench(params, sc.__class__(**{**sc.__dict__, "seed": seed}))
+        b.cmd(Cmd.VEL, 400)
+        b.cmd(Cmd.RVEL, 20)
+        b.run(5.0)
+        runs.append(b.fw.truth + b.fw.odometry)
+    assert runs[0] == runs[1]
+    assert runs[0] != runs[2]
+
+
+def test_estop_deceleration_finishes_before_new_motion(params):
+    b = Bench(params)
+    b.cmd(Cmd.VEL, 1000)
+    b.run(4.0)
+    b.cmd(Cmd.ESTOP)
+    b.cmd(Cmd.VEL, 1000)  # stored, but the emergency stop completes first
+    speeds = [b.run(CYCLE).left_vel for _ in range(10)]
+    assert min(abs(v) for v in speeds) < 10  # down to rest at the top decel rate ...
+    assert speeds[3] < 250
+    assert b.run(4.0).left_vel == 1000  # ... then the stored VEL applies
