@@ -1,7 +1,11 @@
 """The emulated microcontroller: ARCOS command semantics over the plant, no I/O.
 
-Virtual time (seconds) is passed in by the caller. Spec sections 2.1, 2.5, 4, 5 and 6 of
-arcos-protocol.md; the I/O side (sessions, clocks, lockstep) lives in `emulator.py`.
+Virtual time (seconds) is passed in by the caller, who calls `advance(t)` before anything
+time-dependent. Spec sections 2.1, 2.5, 4, 5 and 6 of arcos-protocol.md; the I/O side
+(sessions, clocks, lockstep) lives in `emulator.py`. Choices where the spec is silent: commands
+pass through the scenario's latency queue in arrival order (CONFIG and SIM_STAT 1 are answered at
+once); motion commands are dropped, not remembered, while the motors are off or the e-stop button
+is pressed; an ESTOP deceleration runs to rest before later setpoints apply.
 """
 
 from __future__ import annotations
