@@ -26,7 +26,9 @@ def resolve_config(kind: str, name_or_path: str | os.PathLike[str]) -> Path:
     candidate = configs_dir() / kind / f"{name_or_path}.yaml"
     if not candidate.exists():
         known = sorted(q.stem for q in (configs_dir() / kind).glob("*.yaml"))
+        names = {"trajectories": "trajectory", "sim": "scenario", "robots": "robot"}
+        singular = names.get(kind, kind.rstrip("s"))
         raise ConfigError(
-            f"unknown {kind.rstrip('s')} {str(name_or_path)!r}: known names are {', '.join(known) or 'none'}"
+            f"unknown {singular} {str(name_or_path)!r}: known names are {', '.join(known) or 'none'}"
         )
     return candidate
