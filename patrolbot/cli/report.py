@@ -1,0 +1,36 @@
+"""`patrolbot report FILE [--out DIR] [--json]`: a run's metrics and the paper's figures from its log."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "report", help="metrics and plots (paper Figs. 7-9, sliding surfaces) from a run log",
+        description="Recompute a run's Table II metrics from its MCAP log (the numbers the run "
+                    "printed) and write PNG plots: path, velocities, tracking errors, sliding "
+                    "surfaces. Unfinished (.active) and recovered logs work too.",
+        epilog="examples:\n  patrolbot report run.mcap\n  patrolbot report run.mcap --out figs --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("file", help="MCAP log of a run (x.mcap, x.mcap.active, x.recovered.mcap)")
+    p.add_argument("--out", metavar="DIR", help="folder for the PNG files (default: <log>-report/ "
+                   "next to the log)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object (last line)")
+    p.add_argument("--robot", metavar="ID", help="robot id, if the log holds several")
+    p.add_argument("--no-plots", action="store_true", help="metrics only, write no files")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..telemetry.report import format_table, make_report
+
+    result = make_report(args.file, args.out, robot=args.robot, plots=not args.no_plots)
+    for f in result["plots"]:
+        print(f"wrote {f}")
+    if args.json:
+        print(json.dumps(result, separators=(",", ":")))
+    else:
+        print(format_table(result))
+    return 0
