@@ -605,6 +605,7 @@ class Robot:
                 self._lost(ev.reason)
             elif isinstance(ev, cs.Closed):
                 if self._connect_error is not None:
+                    self._flush()  # the CLOSE just queued goes out before the link is released
                     self._close_transport()
                     self._cond.notify_all()
 

@@ -250,6 +250,10 @@ class ClientSession:
             self._cmd(RVEL, 0, now)
             self._cmd(ENABLE, 0, now)
             self._enter("closing", now + self.t.close_gap_s)
+        elif self.identity is not None:
+            # Synced but not open (e.g. unknown subclass): CLOSE like ARIA, harmless in wait mode.
+            self._cmd(CLOSE, 1, now)
+            self._finish("closed", now)
         else:
             self._finish("closed", now)
 
