@@ -1,0 +1,101 @@
+"""`patrolbot sim`: run the PatrolBot firmware emulator until SIGINT/SIGTERM."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+
+from ..errors import UsageError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "sim",
+        help="run the PatrolBot firmware emulator (TCP or pseudo-terminal)",
+        description=(
+            "Headless PatrolBot firmware emulator speaking ARCOS over TCP (default "
+            "127.0.0.1:8101) or a pseudo-terminal. Prints one ready line per robot endpoint, "
+            "then runs until SIGINT/SIGTERM."
+        ),
+    )
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8101,
+                   help="TCP port of robot 1; robot i gets PORT+i-1; 0 = ephemeral (default 8101)")
+    p.add_argument("--robots", type=int, default=1, metavar="N", help="number of independent robots")
+    p.add_argument("--pty", action="store_true", help="serve each robot on a pseudo-terminal instead of TCP")
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument("--speed", type=float, default=1.0, metavar="X",
+                       help="virtual time runs X times faster than real time (default 1.0)")
+    clock.add_argument("--lockstep", action="store_true",
+                       help="allow clients that opt in (SIM_LOCKSTEP) to step the clock themselves")
+    p.add_argument("--scenario", default="nominal", metavar="NAME|FILE",
+                   help="scenario under configs/sim/ or a YAML file (default nominal)")
+    p.add_argument("--robot-config", default="patrolbot", metavar="NAME|FILE",
+                   help="robot parameters under configs/robots/ or a YAML file (default patrolbot)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                   help="override a scenario key (e.g. uncertainty.delta_mass_kg.value=3) or, with "
+                        "a 'robot.' prefix, a robot parameter (e.g. robot.firmware.watchdog_ms=1000)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (robot i uses SEED+i-1)")
+    p.add_argument("--json", action="store_true", help="ready lines as JSON objects")
+    # Room for --zenoh... flags (ground-truth publishing) added by the telemetry side later.
+    p.set_defaults(func=run)
+
+
+def split_overrides(items: list[str]) -> tuple[list[str], list[str]]:
+    """(scenario overrides, robot overrides with the 'robot.' prefix removed)."""
+    scenario, robot = [], []
+    for item in items:
+        key = item.partition("=")[0].strip()
+        if key.startswith("robot."):
+            robot.append(item.strip()[len("robot."):])
+        elif key == "robot":
+            raise UsageError(f"--set {item!r}: give a robot parameter, e.g. robot.firmware.watchdog_ms=1000")
+        else:
+            scenario.append(item)
+    return scenario, robot
+
+
+def ready_line(ep: dict, as_json: bool) -> str:
+    if as_json:
+        return json.dumps(ep)
+    kind = "tcp" if "tcp" in ep else "pty"
+    return f"{ep['robot']} ready on {kind} {ep[kind]}"
+
+
+def run(args: argparse.Namespace) -> int:
+    from patrolbot.params import load_robot_params
+    from sim_server.scenario import load_scenario
+    from sim_server.server import EmulatorServer
+
+    if not args.speed > 0 or args.speed != args.speed or args.speed == float("inf"):
+        raise UsageError(f"--speed must be a positive number, got {args.speed}")
+    sc_over, robot_over = split_overrides(args.overrides)
+    params = load_robot_params(args.robot_config, robot_over)
+    scenario = load_scenario(args.scenario, sc_over, params.physical)
+    server = EmulatorServer(
+        params, scenario, host=args.host, port=args.port, robots=args.robots, pty=args.pty,
+        speed=args.speed, allow_lockstep=args.lockstep, seed=args.seed,
+    )
+    # A shell starts background jobs with SIGINT ignored; a service should still stop on it.
+    try:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    except ValueError:  # not the main thread (tests calling main() from a thread)
+        pass
+    server.start()
+    try:
+        for ep in server.endpoints:
+            print(ready_line(ep, args.json), flush=True)
+        # The dispatcher turns SIGTERM into Terminated (a KeyboardInterrupt) in this thread.
+        forever = threading.Event()
+        while not forever.wait(1.0):
+            if not server.running:
+                print("patrolbot sim: error: the emulator threads stopped", file=sys.stderr)
+                return 1
+    except KeyboardInterrupt:
+        pass  # SIGINT/SIGTERM: a requested, clean stop
+    finally:
+        server.stop()
+    return 0
