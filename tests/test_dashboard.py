@@ -48,6 +48,9 @@ class Publisher:
     def __init__(self, robot: str, conf, hz: float = 10.0, root: str = "patrolbot") -> None:
         self.sink = ZenohSink(conf, robot, "driver", required=True, root=root)
         self.bus = TelemetryBus(robot, [self.sink])
+        # published once, before any dashboard: a late joiner gets it from the info queryable
+        self.bus.publish("state/info", rec.info(time.time_ns(), robot, {"name": "PB-Test", "class": "Pioneer",
+                                                                         "subclass": "patrolbot-sh"}, {}))
         self.hz = hz
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -175,7 +178,7 @@ def test_live_publisher_shown_and_refresh_rate(hub):
         assert sum(1 for _, t, _ in fr if t < 1.0) >= 5
         assert wall <= 2.2 + 0.3
         last = fr[-1][2]
-        assert "== emu0001" in last and "[alive: driver]" in last
+        assert "== emu0001 (PB-Test Pioneer patrolbot-sh)" in last and "[alive: driver]" in last
         assert "xe +0.012 m" in last and "ye -0.046 m" in last and "θe +2.5°" in last
         assert re.search(r"pose      x \+1\.\d{3} m   y -0\.500 m", last)
         # the pose updates from frame to frame (the publisher's x grows)

@@ -274,6 +274,7 @@ class ZenohFeed:
         import zenoh
 
         self.model = model
+        self.session = session
         robot = model.robot_filter or "*"
         put = zenoh.SampleKind.PUT
 
@@ -281,13 +282,27 @@ class ZenohFeed:
             model.on_sample(str(s.key_expr), s.payload.to_bytes())
 
         def on_alive(s: Any) -> None:
-            model.on_liveliness(str(s.key_expr), s.kind == put)
+            key = str(s.key_expr)
+            model.on_liveliness(key, s.kind == put)
+            sp = model._split(key)
+            if s.kind == put and sp is not None and "state/info" not in model.robots[sp[0]].latest:
+                # info is published once at start: ask the driver's queryable for it (late joiner)
+                threading.Thread(target=self._ask_info, args=(sp[0],), daemon=True).start()
 
         self.subs = [
             session.declare_subscriber(f"{model.prefix}/{robot}/**", on_data),
             session.liveliness().declare_subscriber(f"{model.prefix}/{robot}/alive/**", on_alive,
                                                     history=True),
         ]
+
+    def _ask_info(self, robot: str) -> None:
+        key = f"{self.model.prefix}/{robot}/state/info"
+        try:
+            for reply in self.session.get(key, timeout=2.0):
+                if reply.ok is not None:
+                    self.model.on_sample(str(reply.ok.key_expr), reply.ok.payload.to_bytes())
+        except Exception:  # the session closed meanwhile, or nobody answers: info stays unknown
+            pass
 
     def close(self) -> None:
         for s in self.subs:
