@@ -349,9 +349,9 @@ def run_dashboard(model: DashboardModel, out: TextIO | None = None, *, rate: flo
                 break
             # fixed-rate schedule: a slow redraw does not push later frames back
             delay = anchor + drawn * period - time.monotonic()
-            if delay < 0:
-                anchor -= delay  # fell behind: re-anchor rather than bursting
-                delay = 0.0
+            if delay < -period:
+                anchor -= delay  # fell behind by a whole frame: re-anchor rather than bursting
+            delay = max(0.0, delay)
             if stop is not None:
                 stop.wait(delay)
             else:
