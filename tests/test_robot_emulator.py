@@ -183,3 +183,25 @@ def test_encoder_pose_agrees_with_sip_pose_on_an_arc():
         assert abs((st.enc_pose.distance - e0.distance) - path) / path < 0.01
         assert math.hypot(st.enc_pose.x - st.x, st.enc_pose.y - st.y) / path < 0.01
         assert abs(st.enc_pose.theta_cont - st.theta_cont) < 0.01 * abs(st.theta_cont)
+
+
+def test_estop_scenario_refuses_motion_until_reenabled(caplog):
+    """sim://estop: button pressed at 10 s robot time -> motion refused (logged, counted)."""
+    import logging
+
+    caplog.set_level(logging.WARNING, logger="patrolbot.robot")
+    with Robot("sim://estop") as robot:
+        robot.vel(300)
+        st = robot.next_state()
+        while st.robot_time < 10.5:
+            st = robot.next_state()
+        assert st.estop_pressed and not st.motors_enabled
+        assert robot.vel(300) is False and robot.health.refused_commands == 1
+        assert any("e-stop" in r.getMessage() for r in caplog.records)
+        while st.robot_time < 20.5:
+            st = robot.next_state()
+        assert not st.estop_pressed
+        assert robot.enable(True)
+        for _ in range(3):
+            st = robot.next_state()
+        assert st.motors_enabled and robot.vel(300) is True
