@@ -182,7 +182,7 @@ def _robot_lines(v: RobotView, now: float) -> list[str]:
     info = get.get("state/info")
     if info and isinstance(info.get("identity"), dict):
         ident = info["identity"]
-        name = " ".join(str(ident[k]) for k in ("name", "class", "subclass", "type", "subtype")
+        name = " ".join(str(ident[k]) for k in ("name", "robot_class", "class", "subclass")
                         if ident.get(k))
     head = f"== {v.robot}" + (f" ({name})" if name else "") + f"  [alive: {alive}]"
     quiet = now - v.last_rx
