@@ -49,8 +49,8 @@ class Publisher:
         self.sink = ZenohSink(conf, robot, "driver", required=True, root=root)
         self.bus = TelemetryBus(robot, [self.sink])
         # published once, before any dashboard: a late joiner gets it from the info queryable
-        self.bus.publish("state/info", rec.info(time.time_ns(), robot, {"name": "PB-Test", "class": "Pioneer",
-                                                                         "subclass": "patrolbot-sh"}, {}))
+        ident = {"name": "PB-Test", "robot_class": "Pioneer", "subclass": "patrolbot-sh"}
+        self.bus.publish("state/info", rec.info(time.time_ns(), robot, ident, {}))
         self.hz = hz
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
