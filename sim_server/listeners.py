@@ -262,7 +262,8 @@ class TcpEndpoint(Endpoint):
             return
         self._expire_partial(now)
         idle = now - self.last_packet_rx
-        if idle >= self.stale_s:
+        # A lockstep client may legitimately think for a long time between steps.
+        if idle >= self.stale_s and not self.emu.clock.lockstep:
             self._drop(sel, now, f"no packet for {idle:.0f} s")
         elif idle >= self.preempt_idle_s and self._connection_waiting():
             # A silent (half-open, vanished) client must not lock the robot out forever.

@@ -83,3 +83,16 @@ def test_pty_survives_1_mb_of_random_bytes(pty_server):
         seen = c.hold(1.0, Cmd.VEL, 200)
         assert any(isinstance(p, StandardSip) and p.motors_enabled for p in seen)
     assert pty_server.running
+
+
+def test_two_robots_get_two_ptys():
+    srv = EmulatorServer(load_robot_params("patrolbot"), pty=True, robots=2).start()
+    try:
+        a, b = srv.endpoints
+        assert (a["robot"], b["robot"]) == ("emu0001", "emu0002") and a["pty"] != b["pty"]
+        with MinimalClient.serial(a["pty"]) as ca, MinimalClient.serial(b["pty"]) as cb:
+            ca.connect(enable=False)
+            cb.connect(enable=False)
+            assert ca.config().serial == "EMU0001" and cb.config().serial == "EMU0002"
+    finally:
+        srv.stop()

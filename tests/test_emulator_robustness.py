@@ -15,6 +15,7 @@ from patrolbot.params import load_robot_params
 from patrolbot.protocol.commands import Cmd, encode_command
 from patrolbot.protocol.framing import encode_packet
 from patrolbot.protocol.packets import StandardSip
+from sim_server.listeners import Link
 from sim_server.scenario import load_scenario
 from sim_server.server import EmulatorServer
 
@@ -156,3 +157,48 @@ def test_stop_joins_threads_and_closes_descriptors():
     pty = make(pty=True)
     pty.stop()
     assert fds() == fds_before
+
+
+class RecordingLink(Link):
+    """A link-fault hook that records both directions and can swallow every reply."""
+
+    def __init__(self) -> None:
+        self.inb = bytearray()
+        self.outb = bytearray()
+        self.mute = False
+        self.resets = 0
+
+    def inbound(self, data: bytes, now: float) -> bytes:
+        self.inb += data
+        return data
+
+    def outbound(self, data: bytes, now: float) -> bytes:
+        self.outb += data
+        return b"" if self.mute else data
+
+    def reset(self) -> None:
+        self.resets += 1
+
+
+def test_link_hook_sees_every_byte_both_ways():
+    links: list[RecordingLink] = []
+
+    def factory(emu):
+        links.append(RecordingLink())
+        return links[-1]
+
+    srv = make(link_factory=factory)
+    try:
+        with MinimalClient.endpoint(srv.endpoints[0]) as c:
+            c.connect(enable=False)
+            c.sip()
+        (link,) = links
+        assert link.resets == 1
+        assert link.inb.startswith(bytes.fromhex("fafb03000000fafb03010001fafb03020002"))
+        assert link.outb.startswith(bytes.fromhex("fafb03000000fafb03010001"))
+        link.mute = True  # a fault that drops everything we send: the client hears nothing
+        with MinimalClient.endpoint(srv.endpoints[0]) as c:
+            with pytest.raises(AssertionError):
+                c.sync(timeout=1.2)
+    finally:
+        srv.stop()
