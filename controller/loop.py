@@ -1,0 +1,362 @@
+"""The tracking loop through the driver: one control step per SIP (Ts = 100 ms), safe stop on every exit.
+
+    loop = TrackingLoop(robot, make_law("smc"), load_trajectory("fig5"), LoopConfig(), bus)
+    result = loop.run()        # RunResult: metrics (estimated pose), truth_metrics, aborted, reason...
+
+Paced by `robot.next_state()` (in lockstep each call advances the emulator one cycle). The
+reference is anchored at the robot's first pose shifted by the initial error; its time is robot
+time (UCTIME) since the first state, so lockstep and real time give the same t per SIP.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from patrolbot.errors import ConfigError, LinkError, UnavailableError
+
+from .deadline import DeadlineMonitor
+from .laws.base import State
+from .metrics import MetricsAccumulator
+from .timebase import FrameAligner, TimeBase, anchor_reference
+from .trajectory import Reference
+
+log = logging.getLogger("controller.loop")
+
+POSE_SOURCES = ("sip", "encoder")
+COMMAND_MODES = ("vel", "vel2")
+LOCKSTEP_WAIT_S = 2.0  # in lockstep the robot's clock stops while we wait: only a dead emulator trips this
+ENCODER_PREROLL = 10  # states to wait for the first encoder pose (--pose-source encoder)
+REFUSED_LIMIT = 5  # consecutive refused motion commands before the run aborts
+REST_WAIT_S = 2.0  # robot time allowed to come to rest after the stop, before ENABLE 0
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """How the loop runs. initial_error is (xe m, ye m, theta_e rad) in the desired frame."""
+
+    settle_s: float = 5.0
+    initial_error: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    pose_source: str = "sip"
+    command: str = "vel"
+    anchor: bool = True  # False: the reference is used in the odometry frame as it is
+    stale_s: float = 0.3
+    late_s: float = 0.02
+    max_dt_factor: float = 2.0  # the law's dt is the robot-time period, at most this many Ts
+
+    def check(self) -> None:
+        if self.pose_source not in POSE_SOURCES:
+            raise ConfigError(f"pose source {self.pose_source!r}: expected sip or encoder")
+        if self.command not in COMMAND_MODES:
+            raise ConfigError(f"command mode {self.command!r}: expected vel or vel2")
+        if not (math.isfinite(self.settle_s) and self.settle_s >= 0):
+            raise ConfigError(f"settle time must be >= 0 s, got {self.settle_s}")
+        if len(self.initial_error) != 3 or not all(math.isfinite(v) for v in self.initial_error):
+            raise ConfigError(f"initial error must be 3 finite numbers, got {self.initial_error}")
+        if not self.stale_s > 0:
+            raise ConfigError(f"stale timeout must be > 0 s, got {self.stale_s}")
+
+
+@dataclass
+class RunResult:
+    """Outcome of one run; `as_dict()` is the `patrolbot run --json` object."""
+
+    metrics: dict[str, Any]
+    truth_metrics: dict[str, Any] | None
+    extended: dict[str, Any]
+    aborted: bool
+    reason: str | None
+    cycles: int
+    late: int
+    missed: int
+    skipped: int
+    duration_s: float  # trajectory time covered (s)
+    wall_s: float
+    controller: str
+    trajectory: str
+    robot: str
+    robot_id: str | None
+    lockstep: bool
+    pose_source: str
+    command: str
+    initial_error: tuple[float, float, float]
+    settle_s: float
+    timing: dict[str, Any]
+    interrupted: str | None = None  # "SIGINT" / "SIGTERM"
+    log: str | None = None
+    anchor: tuple[float, float, float] | None = None  # reference start pose in the odometry frame
+    trace: dict[str, list[float]] = field(default_factory=dict, repr=False)  # per-cycle columns
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "metrics": self.metrics, "truth_metrics": self.truth_metrics, "aborted": self.aborted,
+            "reason": self.reason, "cycles": self.cycles, "late": self.late, "missed": self.missed,
+            "skipped": self.skipped, "duration_s": self.duration_s, "wall_s": self.wall_s,
+            "controller": self.controller, "trajectory": self.trajectory, "robot": self.robot,
+            "robot_id": self.robot_id, "lockstep": self.lockstep, "pose_source": self.pose_source,
+            "command": self.command,
+            "initial_error": {"xe_m": self.initial_error[0], "ye_m": self.initial_error[1],
+                              "theta_e_deg": math.degrees(self.initial_error[2])},
+            "settle_s": self.settle_s, "interrupted": self.interrupted, "timing": self.timing,
+            "extended": self.extended, "log": self.log,
+            "anchor": None if self.anchor is None else list(self.anchor),
+        }
+
+
+TRACE_KEYS = ("t", "x", "y", "theta", "v", "w", "xd", "yd", "thd", "vd", "wd", "xe", "ye", "the",
+              "s1", "s2", "v_cmd", "w_cmd", "tx", "ty", "tth")
+
+
+class _Abort(Exception):
+    """Ends the loop with a reason (stale state, refused motion)."""
+
+
+class TrackingLoop:
+    """Runs `law` on `robot` (a connected `patrolbot.robot.Robot`) along `reference`.
+
+    `bus` (a TelemetryBus or None) gets the driver and control streams each cycle;
+    `on_cycle(k, state, out)` is called after each command (tests and tools; may raise).
+    """
+
+    def __init__(self, robot: Any, law: Any, reference: Reference, config: LoopConfig | None = None,
+                 bus: Any = None, *, on_cycle: Callable[[int, Any, Any], None] | None = None,
+                 controller_name: str | None = None) -> None:
+        self.robot = robot
+        self.law = law
+        self.reference_in = reference
+        self.reference: Reference | None = None
+        self.cfg = config or LoopConfig()
+        self.cfg.check()
+        self.bus = bus
+        self.on_cycle = on_cycle
+        self.controller_name = controller_name or getattr(law, "name", type(law).__name__)
+        info = getattr(robot, "info", None)
+        self.lockstep = bool(getattr(info, "lockstep", False))
+        params = getattr(robot, "params", None)
+        self.wheel_radius = params.physical.wheel_radius_m if params is not None else 0.095
+        self.ts = reference.ts
+        self.monitor = DeadlineMonitor(reference.ts, self.cfg.late_s, wall_deadlines=not self.lockstep)
+        self.acc = MetricsAccumulator(reference.ts)
+        self.acc_truth = MetricsAccumulator(reference.ts)
+        self.timebase = TimeBase()
+        self.truth_frame = FrameAligner()
+        self.trace: dict[str, list[float]] = {k: [] for k in TRACE_KEYS}
+        self.skipped = 0
+        self._refused = 0
+        self._wall0_ns = time.time_ns()
+        self._mono0 = time.monotonic()
+        self._last_t: float | None = None  # host time of the last state used
+        self._prev_truth: tuple[float, float, float, float] | None = None
+        self._t = 0.0
+
+    # ---- the run ---------------------------------------------------------------------------
+
+    def run(self) -> RunResult:
+        """Drive the whole trajectory (+ settle); always ends with VEL 0/RVEL 0 and ENABLE 0."""
+        wall0 = time.monotonic()
+        aborted, reason, interrupted = False, None, None
+        try:
+            self._publish_info()
+            self._loop()
+        except _Abort as exc:
+            aborted, reason = True, str(exc)
+        except LinkError as exc:
+            aborted, reason = True, f"link: {exc}"
+        except KeyboardInterrupt as exc:
+            interrupted = "SIGTERM" if type(exc).__name__ == "Terminated" else "SIGINT"
+            aborted, reason = True, f"interrupted ({interrupted})"
+        except Exception as exc:  # any failure in the law, the telemetry or a callback: stop safely
+            log.exception("tracking loop failed")
+            aborted, reason = True, f"error: {type(exc).__name__}: {exc}"
+        finally:
+            self._safe_stop(wait_rest=not (aborted and reason and (reason.startswith("stale")
+                                                                    or reason.startswith("link"))))
+        return self._result(aborted, reason, interrupted, time.monotonic() - wall0)
+
+    def _loop(self) -> None:
+        cfg, robot = self.cfg, self.robot
+        st = self._next()
+        if cfg.pose_source == "encoder":
+            for _ in range(ENCODER_PREROLL):
+                if st.enc_pose is not None:
+                    break
+                st = self._next()
+            if st.enc_pose is None:
+                raise UnavailableError(
+                    f"{robot.robot}: no ENCODER packets, so no encoder pose (use --pose-source sip)")
+        pose0 = self._pose(st)
+        ref = self.reference_in
+        self.reference = ref = anchor_reference(ref, pose0, cfg.initial_error) if cfg.anchor else ref
+        self.anchor_pose = ref.start_pose
+        if st.truth is not None:
+            self.truth_frame.align(pose0, (st.truth.x, st.truth.y, st.truth.theta))
+        self.law.reset(st.v, st.w)
+        end_t = ref.duration + cfg.settle_s
+        k = 0
+        while True:
+            t = self.timebase(st.robot_time)
+            self._t = t
+            timing = self.monitor.tick(t, st.t, robot_clock=getattr(st.sip, "uctime", None) is not None)
+            x, y, th = self._pose(st)
+            r = ref.sample(t)
+            dt = min(max(timing.period_s, 0.5 * self.ts), cfg.max_dt_factor * self.ts)
+            out = self.law.step(State(x, y, th, st.v, st.w), r, dt)
+            self._command(out)
+            latency = time.monotonic() - st.t
+            self.monitor.latency(latency)
+            self.acc.add(r.t, out.xe, out.ye, out.theta_e, out, r)
+            truth = self._truth(st, r)
+            self._record(st, r, out, (x, y, th), truth)
+            self._publish(st, r, out, (x, y, th), truth, timing, latency)
+            if self.on_cycle is not None:
+                self.on_cycle(k, st, out)
+            k += 1
+            if t >= end_t - 1e-9:
+                return
+            st = self._next()
+
+    # ---- pieces ----------------------------------------------------------------------------
+
+    def _next(self) -> Any:
+        """The next fresh state; _Abort when none arrives within the stale time."""
+        stale = self.cfg.stale_s
+        while True:
+            now = time.monotonic()
+            if self.lockstep:
+                timeout = LOCKSTEP_WAIT_S
+            else:
+                base = self._last_t if self._last_t is not None else now
+                timeout = max(0.001, base + stale - now)
+            try:
+                st = self.robot.next_state(timeout=timeout)
+            except LinkError as exc:
+                if "no SIP" in str(exc):
+                    waited = time.monotonic() - (self._last_t or now)
+                    raise _Abort(f"stale: no SIP for {waited:.2f} s (limit {stale:g} s)") from None
+                raise
+            age = time.monotonic() - st.t
+            if st.stale or (not self.lockstep and age > stale):
+                self.skipped += 1  # never drive on stale data; a fresher SIP may be queued behind it
+                continue
+            self._last_t = st.t
+            return st
+
+    def _pose(self, st: Any) -> tuple[float, float, float]:
+        if self.cfg.pose_source == "encoder" and st.enc_pose is not None:
+            return st.enc_pose.x, st.enc_pose.y, st.enc_pose.theta
+        return st.x, st.y, st.theta
+
+    def _command(self, out: Any) -> None:
+        if self.cfg.command == "vel2":
+            ok = self.robot.wheel_speeds(out.wheel_r, out.wheel_l)
+        else:
+            ok = self.robot.vel_rotvel(out.v_cmd * 1000.0, math.degrees(out.w_cmd))
+        self._refused = 0 if ok else self._refused + 1
+        if self._refused >= REFUSED_LIMIT:
+            st = getattr(self.robot, "latest", None)
+            why = ("e-stop pressed" if st is not None and st.estop_pressed else "motors disabled")
+            raise _Abort(f"robot refused motion commands ({why})")
+
+    def _truth(self, st: Any, r: Any) -> tuple[float, float, float, float, float] | None:
+        """Ground truth in the loop's frame (x, y, theta, v, w), added to the truth metrics."""
+        if st.truth is None:
+            return None
+        if not self.truth_frame.aligned:
+            self.truth_frame.align(self._pose(st), (st.truth.x, st.truth.y, st.truth.theta))
+        x, y, th = self.truth_frame((st.truth.x, st.truth.y, st.truth.theta))
+        v = w = 0.0
+        if self._prev_truth is not None:
+            px, py, pth, pt = self._prev_truth
+            dt = r.t - pt
+            if dt > 1e-6:
+                v = (math.cos(pth) * (x - px) + math.sin(pth) * (y - py)) / dt
+                w = math.remainder(th - pth, 2 * math.pi) / dt
+        self._prev_truth = (x, y, th, r.t)
+        self.acc_truth.add_pose(r.t, x, y, th, r)
+        return x, y, th, v, w
+
+    def _record(self, st: Any, r: Any, out: Any, pose: tuple[float, float, float],
+                truth: tuple[float, ...] | None) -> None:
+        tr = self.trace
+        nan = math.nan
+        row = (r.t, pose[0], pose[1], pose[2], st.v, st.w, r.x, r.y, r.theta, r.v, r.w, out.xe, out.ye,
+               out.theta_e, out.s1, out.s2, out.v_cmd, out.w_cmd,
+               truth[0] if truth else nan, truth[1] if truth else nan, truth[2] if truth else nan)
+        for key, val in zip(TRACE_KEYS, row):
+            tr[key].append(float(val))
+
+    def _stamp(self, st: Any, t: float) -> int:
+        """One timestamp per cycle: virtual time in lockstep, the SIP's host arrival otherwise."""
+        if self.lockstep:
+            return self._wall0_ns + int(round(t * 1e9))
+        return self._wall0_ns + int(round((st.t - self._mono0) * 1e9))
+
+    def _publish(self, st: Any, r: Any, out: Any, pose: tuple[float, float, float],
+                 truth: tuple[float, ...] | None, timing: Any, latency: float) -> None:
+        if self.bus is None:
+            return
+        from patrolbot.telemetry import adapters as ad
+
+        t_ns = self._stamp(st, r.t)
+        items = ad.state_payloads(st, t_ns, self.cfg.pose_source, pose)
+        health = getattr(self.robot, "health", None)
+        if health is not None:
+            items += ad.link_payload(health, t_ns)
+        items += ad.control_payloads(
+            t_ns, r, out, wheel_radius=self.wheel_radius, period_s=timing.period_s,
+            late=self.monitor.late, missed=self.monitor.missed, sip_to_command_s=latency)
+        if truth is not None:
+            items += ad.truth_payload(t_ns, st.robot_time, truth[:3], truth[3], truth[4])
+        ad.publish_all(self.bus, items, t_ns)
+
+    def _publish_info(self) -> None:
+        info = getattr(self.robot, "info", None)
+        if self.bus is None or info is None:
+            return
+        from patrolbot.telemetry import adapters as ad
+
+        ad.publish_all(self.bus, ad.info_payload(info, time.time_ns()), time.time_ns())
+
+    def _safe_stop(self, wait_rest: bool) -> None:
+        """VEL 0 / RVEL 0 now, wait (bounded) for rest while the link works, then ENABLE 0."""
+        robot = self.robot
+        try:
+            robot.stop()
+        except Exception as exc:  # link gone: the firmware watchdog stops the robot
+            log.warning("stop command not sent: %s", exc)
+            return
+        if wait_rest:
+            try:
+                t_stop = None
+                while True:
+                    st = robot.next_state(timeout=LOCKSTEP_WAIT_S if self.lockstep else self.cfg.stale_s)
+                    t_stop = st.robot_time if t_stop is None else t_stop
+                    if abs(st.v) < 0.002 and abs(st.w) < 0.005 or st.robot_time - t_stop > REST_WAIT_S:
+                        break
+            except (LinkError, KeyboardInterrupt):  # a second Ctrl-C skips the wait, not the disable
+                pass
+        try:
+            robot.enable(False)
+        except Exception as exc:
+            log.warning("ENABLE 0 not sent: %s", exc)
+
+    def _result(self, aborted: bool, reason: str | None, interrupted: str | None, wall: float) -> RunResult:
+        info = getattr(self.robot, "info", None)
+        has_truth = len(self.acc_truth) > 0
+        ref = self.reference or self.reference_in
+        stats = self.monitor.stats()
+        return RunResult(
+            metrics=self.acc.result(), truth_metrics=self.acc_truth.result() if has_truth else None,
+            extended=self.acc.extended() if len(self.acc) else {}, aborted=aborted, reason=reason,
+            cycles=len(self.acc), late=self.monitor.late, missed=self.monitor.missed,
+            skipped=self.skipped, duration_s=self._t, wall_s=wall, controller=self.controller_name,
+            trajectory=ref.name, robot=getattr(self.robot, "robot", ""),
+            robot_id=getattr(info, "robot_id", None), lockstep=self.lockstep,
+            pose_source=self.cfg.pose_source, command=self.cfg.command,
+            initial_error=tuple(self.cfg.initial_error), settle_s=self.cfg.settle_s, timing=stats,
+            interrupted=interrupted, anchor=getattr(self, "anchor_pose", None), trace=self.trace,
+        )

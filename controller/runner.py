@@ -1,0 +1,209 @@
+"""`run_tracking(...)`: one tracking run end to end (connect, telemetry, loop, metrics, close).
+
+Used by `patrolbot run`, `patrolbot demo`, the tests and the benchmarks; see its docstring.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from patrolbot.errors import ConfigError, UsageError
+
+from .gains import LAW_GAINS, gains_as_dict
+from .laws import LAW_NAMES, make_law
+from .loop import LoopConfig, RunResult, TrackingLoop
+from .trajectory import Reference, RobotLimits, load_trajectory
+
+log = logging.getLogger("controller.runner")
+
+SUMMARY_STREAM = "control/summary"  # published at the end if records.STREAMS declares it
+
+
+def run_tracking(
+    robot: Any,
+    trajectory: str | os.PathLike[str] | Reference = "fig5",
+    *,
+    controller: str = "smc",
+    gains: Any = None,
+    initial_error: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    pose_source: str = "sip",
+    command: str = "vel",
+    settle_s: float = 5.0,
+    realtime: bool | None = None,
+    scenario: str | None = None,
+    sim_overrides: list[str] | None = None,
+    log_path: str | os.PathLike[str] | None = None,
+    sinks: Callable[[str], list[Any]] | None = None,
+    robot_params: Any = None,
+    robot_id: str | None = None,
+    baud: int | None = None,
+    connect_timeout_s: float = 10.0,
+    link_timeout_s: float = 0.5,
+    stale_s: float = 0.3,
+    late_s: float = 0.02,
+    anchor: bool = True,
+    on_cycle: Callable[[int, Any, Any], None] | None = None,
+    on_connected: Callable[[Any], None] | None = None,
+    attachments: list[str | os.PathLike[str]] | None = None,
+) -> RunResult:
+    """Track `trajectory` with `controller` on `robot`; returns the RunResult (`.as_dict()` = run --json).
+
+    robot: a robot string (`sim://[SCENARIO]`, `tcp://host:port`, `/dev/ttyUSB0`, ...), opened and
+        closed here; or a `patrolbot.robot.Robot` (connected here if needed, left open).
+    trajectory: a name under configs/trajectories/, a YAML path, or a `Reference`.
+    controller: smc | smc-paper | smc-paper-surface | kanayama; gains: None (the law's file under
+        configs/controllers/), a name/path, or a gains dataclass.
+    initial_error: (xe m, ye m, theta_e RADIANS) in the desired frame: the reference is anchored
+        at the robot's first pose so the robot starts exactly that far off (anchor=False: use the
+        reference as it is, in the odometry frame).
+    pose_source: sip | encoder; command: vel (VEL+RVEL) | vel2 (wheel speeds from (30)).
+    settle_s: time tracked after the reference ends (at rest there).
+    realtime: None = lockstep on sim://, real time elsewhere; True = real time everywhere;
+        False = ask for lockstep (granted only by a lockstep-enabled emulator).
+    scenario / sim_overrides: sim:// only (`sim://` + scenario, `--set`-style `a.b=v` overrides).
+    log_path: write an MCAP log (metadata: identity, params, CONFIG, versions, trajectory, gains,
+        result; attachments: the YAML files used); finished even on SIGINT/SIGTERM.
+    sinks(robot_id) -> [sink, ...]: extra telemetry sinks (e.g. a ZenohSink), closed here.
+    stale_s: abort with a safe stop when no SIP arrives for that long (real time).
+    on_cycle(k, state, out): called each cycle after the command; on_connected(robot) once.
+    Raises ConfigError/UsageError/UnavailableError/IOFailure before the run starts; once it has
+    started, every failure ends as `aborted=True` with a `reason` (robot stopped and disabled).
+    """
+    from patrolbot.params import RobotParams, load_robot_params
+    from patrolbot.paths import resolve_config
+    from patrolbot.robot import Robot
+
+    if controller not in LAW_NAMES:
+        raise ConfigError(f"unknown controller {controller!r}: known are {', '.join(LAW_NAMES)}")
+    cfg = LoopConfig(settle_s=settle_s, initial_error=tuple(float(v) for v in initial_error),
+                     pose_source=pose_source, command=command, anchor=anchor, stale_s=stale_s, late_s=late_s)
+    cfg.check()
+    params0 = (robot_params if isinstance(robot_params, RobotParams)
+               else load_robot_params(robot_params or "patrolbot"))
+    files: list[Path] = []
+    if isinstance(trajectory, Reference):
+        ref, traj_src = trajectory, None
+    else:
+        ref = load_trajectory(trajectory, robot_limits=RobotLimits.from_params(params0))
+        traj_src = resolve_config("trajectories", trajectory)
+        files.append(traj_src)
+    if gains is None or isinstance(gains, str | os.PathLike):
+        files.append(resolve_config("controllers", gains or LAW_GAINS[controller][1]))
+    law = make_law(controller, gains, params0, ts=ref.ts)  # validates the gains before connecting
+
+    owns = not isinstance(robot, Robot)
+    if owns:
+        robot_str = str(robot)
+        if scenario:
+            if not robot_str.startswith("sim://"):
+                raise UsageError(f"--scenario needs a sim:// robot, not {robot_str!r}")
+            robot_str = "sim://" + scenario
+        is_sim = robot_str.startswith("sim://")
+        if is_sim:
+            from sim_server.scenario import load_scenario
+
+            sc = load_scenario(robot_str[len("sim://"):] or "nominal", sim_overrides)
+            if sc.source:
+                files.append(Path(sc.source))
+        elif sim_overrides:
+            raise UsageError("--set overrides need a sim:// robot")
+        lockstep = (is_sim if realtime is None else not realtime)
+        fixed = robot_params if isinstance(robot_params, RobotParams) else None
+        rob = Robot(robot_str, baud=baud, params=fixed,
+                    pose_source=pose_source, lockstep=lockstep, link_timeout_s=link_timeout_s,
+                    connect_timeout_s=connect_timeout_s, tcp_connect_timeout_s=min(3.0, connect_timeout_s),
+                    robot_id=robot_id, sim_overrides=sim_overrides)
+    else:
+        rob = robot
+    if robot_params is not None and not isinstance(robot_params, RobotParams):
+        files.append(resolve_config("robots", robot_params))
+    elif robot_params is None:
+        files.append(resolve_config("robots", "patrolbot"))
+    files += [Path(a) for a in attachments or []]
+
+    logger = None
+    bus = None
+    result: RunResult | None = None
+    t_start = time.monotonic()
+    try:
+        if log_path is not None:
+            from patrolbot.telemetry.mcap_log import McapLogger
+
+            logger = McapLogger(log_path, attachments=[f for f in dict.fromkeys(files) if f.is_file()])
+        if owns or not rob.connected:
+            rob.connect()
+        if on_connected is not None:
+            on_connected(rob)
+        info = rob.info
+        params = rob.params or params0
+        if params is not params0:
+            law = make_law(controller, law.g, params, ts=ref.ts)  # the connected robot's constants
+        if logger is not None:
+            _write_metadata(logger, rob, params, ref, traj_src, controller, law, cfg, realtime)
+        sink_list = [logger] if logger is not None else []
+        if sinks is not None:
+            sink_list += [s for s in sinks(info.robot_id) if s is not None]
+        if sink_list:
+            from patrolbot.telemetry.bus import TelemetryBus
+
+            bus = TelemetryBus(info.robot_id, sink_list)
+        loop = TrackingLoop(rob, law, ref, cfg, bus, on_cycle=on_cycle, controller_name=controller)
+        result = loop.run()
+        result.wall_s = time.monotonic() - t_start
+        if logger is not None:
+            result.log = str(logger.path)
+        if bus is not None:
+            _publish_summary(bus, result)
+        if logger is not None:
+            logger.add_metadata("result", result.as_dict())
+        return result
+    finally:
+        if owns:
+            rob.close()
+        if bus is not None:
+            bus.close()
+        elif logger is not None:
+            logger.close()
+
+
+def _write_metadata(logger: Any, rob: Any, params: Any, ref: Reference, traj_src: Path | None,
+                    controller: str, law: Any, cfg: LoopConfig, realtime: bool | None) -> None:
+    from patrolbot.cli._common import config_dict
+    from patrolbot.telemetry.adapters import versions
+
+    info = rob.info
+    logger.add_metadata("identity", {
+        "robot": info.robot, "robot_id": info.robot_id, "name": info.name, "robot_class": info.robot_class,
+        "subclass": info.subclass, "serial": info.serial, "lockstep": info.lockstep, "baud": info.baud,
+        "ticks_mm": info.ticks_mm})
+    logger.add_metadata("params", dataclasses.asdict(params))
+    logger.add_metadata("config", config_dict(info.config) or {})
+    logger.add_metadata("versions", versions())
+    logger.add_metadata("trajectory", {
+        "name": ref.name, "label": ref.label, "kind": ref.kind, "source": str(traj_src or ""),
+        "duration_s": ref.duration, "length_m": ref.length, "ts": ref.ts,
+        "limits": dataclasses.asdict(ref.limits)})
+    logger.add_metadata("controller", {"name": controller, "law": type(law).__name__})
+    logger.add_metadata("gains", gains_as_dict(law.g))
+    ie = cfg.initial_error
+    logger.add_metadata("run", {
+        "pose_source": cfg.pose_source, "command": cfg.command, "settle_s": cfg.settle_s,
+        "initial_error": {"xe_m": ie[0], "ye_m": ie[1], "theta_e_deg": math.degrees(ie[2])},
+        "anchor": cfg.anchor, "realtime": not info.lockstep, "realtime_requested": realtime,
+        "stale_s": cfg.stale_s})
+
+
+def _publish_summary(bus: Any, result: RunResult) -> None:
+    from patrolbot.telemetry import records as rec
+
+    if SUMMARY_STREAM not in rec.STREAMS:
+        return  # the stream is not declared yet; the MCAP 'result' metadata carries the same object
+    payload = {"timestamp": rec.stamp(time.time_ns()), **result.as_dict()}
+    bus.publish(SUMMARY_STREAM, payload)

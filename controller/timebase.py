@@ -1,0 +1,67 @@
+"""Reference time base and reference anchoring for the loop.
+
+Trajectory time is robot time since the first state: the SIP's UCTIME when the robot sends it
+(the emulator always does, in real time and in lockstep alike), else host time. So a lockstep
+run and a real-time run see the same t for the same SIP.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .laws.base import wrap
+from .trajectory import Reference, transform
+
+
+@dataclass
+class TimeBase:
+    """t = robot_time - robot_time of the first state."""
+
+    t0: float | None = None
+
+    def __call__(self, robot_time: float) -> float:
+        if self.t0 is None:
+            self.t0 = robot_time
+        return robot_time - self.t0
+
+
+def compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Pose a (+) b: b expressed in a's frame, mapped to the outer frame."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap(a[2] + b[2])
+
+
+def inverse(a: tuple[float, float, float]) -> tuple[float, float, float]:
+    """The pose b with a (+) b = identity."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return -c * a[0] - s * a[1], s * a[0] - c * a[1], wrap(-a[2])
+
+
+def anchor_reference(ref: Reference, robot_pose: tuple[float, float, float],
+                     initial_error: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Reference:
+    """Move `ref` rigidly so the robot at `robot_pose` has `initial_error` (xe m, ye m, theta_e rad).
+
+    The error is in the desired frame (17): robot = start (+) error, so (0.3, 0.3, 0) puts the
+    robot 0.3 m ahead of and 0.3 m left of the reference start.
+    """
+    start = compose(robot_pose, inverse(initial_error))
+    return transform(ref, start)
+
+
+class FrameAligner:
+    """Maps poses of another frame (emulator truth) into the loop's frame, aligned at the first pose."""
+
+    def __init__(self) -> None:
+        self._t: tuple[float, float, float] | None = None
+
+    def align(self, own: tuple[float, float, float], other: tuple[float, float, float]) -> None:
+        """Declare that `other` (its frame) and `own` (the loop's frame) are the same pose now."""
+        self._t = compose(own, inverse(other))
+
+    @property
+    def aligned(self) -> bool:
+        return self._t is not None
+
+    def __call__(self, other: tuple[float, float, float]) -> tuple[float, float, float]:
+        return other if self._t is None else compose(self._t, other)

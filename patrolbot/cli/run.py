@@ -1,0 +1,181 @@
+"""`patrolbot run ROBOT --trajectory NAME|FILE [...]`: track a trajectory, print Table II (or --json)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any
+
+from ..errors import UsageError
+from ._common import ROBOT_HELP
+
+CONTROLLERS = ("smc", "smc-paper", "smc-paper-surface", "kanayama")
+
+EPILOG = """examples:
+  patrolbot run sim:// --trajectory fig5
+  patrolbot run sim://case-b --trajectory fig5 --initial-error 0.3,0.3,0 --json
+  patrolbot run sim:// --trajectory circle --controller kanayama --log circle.mcap
+  patrolbot run tcp://127.0.0.1:8101 --trajectory fig5 --command vel2
+  patrolbot run /dev/ttyUSB0 --trajectory my-path.yaml --pose-source encoder
+
+On sim:// the emulator runs in lockstep (as fast as possible) unless --realtime; on tcp:// and
+serial robots the loop runs in real time, one control step per SIP (Ts = 100 ms).
+exit codes: 0 completed, 1 aborted (stale link, refused motion, error), 130/143 interrupted,
+2 usage, 69 robot unavailable, 74 log not writable, 78 bad configuration.
+"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "run", help="track a trajectory with the sliding-mode controller, print the Table II metrics",
+        description="Track a reference trajectory at Ts = 100 ms (one step per SIP) with the corrected "
+                    "sliding-mode law (or a variant / Kanayama), stop safely at the end (+ settle), on "
+                    "a stale link, on Ctrl-C/SIGTERM and on any error, and print the paper's Table II "
+                    "metrics against the estimated pose and, on the emulator, against ground truth.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("robot", metavar="ROBOT", help=ROBOT_HELP)
+    p.add_argument("--trajectory", required=True, metavar="NAME|FILE",
+                   help="a name under configs/trajectories/ (fig5, fig5-fast, circle, figure8, "
+                        "rounded-square) or a YAML file")
+    p.add_argument("--controller", choices=CONTROLLERS, default="smc",
+                   help="smc (corrected, default), smc-paper (the paper's (27)-(29) as printed), "
+                        "smc-paper-surface (the paper's lateral surface), kanayama (baseline)")
+    p.add_argument("--gains", metavar="NAME|FILE", help="gains file (default: the controller's own "
+                   "under configs/controllers/)")
+    p.add_argument("--initial-error", default="0,0,0", metavar="X,Y,THETA_DEG",
+                   help="start that far off the reference, in its frame: m ahead, m left, degrees "
+                        "(default 0,0,0; the paper's Fig. 9 is 0.3,0.3,0)")
+    p.add_argument("--pose-source", choices=("sip", "encoder"), default="sip",
+                   help="pose from the SIP odometry (default) or the encoder-tick estimator")
+    p.add_argument("--command", choices=("vel", "vel2"), default="vel",
+                   help="VEL + RVEL (default) or VEL2 wheel speeds from (30)")
+    p.add_argument("--settle", type=float, default=5.0, metavar="S",
+                   help="keep tracking S seconds after the reference ends (default 5)")
+    p.add_argument("--log", metavar="FILE.mcap", help="write an MCAP log of the run")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object (last line)")
+    p.add_argument("--realtime", action="store_true",
+                   help="on sim://, run in real time instead of lockstep")
+    p.add_argument("--scenario", metavar="NAME|FILE",
+                   help="emulator scenario for sim:// (same as sim://NAME), e.g. case-b, slip, latency")
+    p.add_argument("--set", dest="sim_set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key for sim:// (repeatable), e.g. latency.delay_ms=20")
+    p.add_argument("--robot-params", metavar="NAME|FILE",
+                   help="robot parameter file (default: chosen from the robot's subclass)")
+    p.add_argument("--no-anchor", action="store_true",
+                   help="use the trajectory in the odometry frame as written (default: anchored at "
+                        "the robot's start pose plus --initial-error)")
+    p.add_argument("--baud", type=int, default=None, help="serial baud rate to start at")
+    p.add_argument("--timeout", type=float, default=10.0, metavar="S",
+                   help="give up connecting after S seconds (default 10)")
+    p.add_argument("--robot-id", default=None, help="robot id for topics and logs")
+    p.add_argument("--link-timeout", type=float, default=0.5, metavar="S",
+                   help="link lost after S seconds without a SIP (default 0.5)")
+    p.add_argument("--stale", type=float, default=0.3, metavar="S",
+                   help="stop and abort when no SIP arrives for S seconds (default 0.3)")
+    from ..telemetry.zenoh_config import add_zenoh_arguments
+
+    add_zenoh_arguments(p)
+    p.set_defaults(func=run)
+
+
+def parse_initial_error(text: str) -> tuple[float, float, float]:
+    """'X,Y,THETA_DEG' -> (m, m, rad)."""
+    try:
+        x, y, th = (float(v) for v in text.split(","))
+    except ValueError:
+        raise UsageError(f"--initial-error {text!r}: expected X,Y,THETA_DEG, e.g. 0.3,0.3,0") from None
+    if not all(math.isfinite(v) for v in (x, y, th)):
+        raise UsageError(f"--initial-error {text!r}: values must be finite")
+    return x, y, math.radians(th)
+
+
+def _positive(name: str, value: float) -> float:
+    if not (math.isfinite(value) and value > 0):
+        raise UsageError(f"{name} must be a positive number of seconds, got {value}")
+    return value
+
+
+def zenoh_sinks(args: argparse.Namespace, process: str = "run"):
+    """A `sinks(robot_id)` factory for run_tracking from the zenoh flags (None with --no-zenoh)."""
+    if getattr(args, "no_zenoh", False):
+        return None
+    from ..telemetry.zenoh_config import zenoh_from_args
+
+    zenoh_from_args(args)  # a bad --zenoh-config fails now, before the robot is opened
+
+    def make(robot_id: str) -> list[Any]:
+        from ..telemetry.zenoh_sink import sink_from_args
+
+        return [sink_from_args(args, robot_id, process)]
+
+    return make
+
+
+def run(args: argparse.Namespace) -> int:
+    from controller.runner import run_tracking
+
+    if not (math.isfinite(args.settle) and args.settle >= 0):
+        raise UsageError(f"--settle must be >= 0 seconds, got {args.settle}")
+    _positive("--timeout", args.timeout)
+    _positive("--link-timeout", args.link_timeout)
+    _positive("--stale", args.stale)
+    ie = parse_initial_error(args.initial_error)
+    if args.realtime and not (args.robot.startswith("sim://") or args.scenario):
+        pass  # real robots always run in real time; the flag is harmless there
+    result = run_tracking(
+        args.robot, args.trajectory, controller=args.controller, gains=args.gains, initial_error=ie,
+        pose_source=args.pose_source, command=args.command, settle_s=args.settle,
+        realtime=True if args.realtime else None, scenario=args.scenario,
+        sim_overrides=args.sim_set or None, log_path=args.log, sinks=zenoh_sinks(args),
+        robot_params=args.robot_params, robot_id=args.robot_id, baud=args.baud,
+        connect_timeout_s=args.timeout, link_timeout_s=args.link_timeout, stale_s=args.stale,
+        anchor=not args.no_anchor)
+    out = result.as_dict()
+    if args.json:
+        print(json.dumps(out, separators=(",", ":")))
+    else:
+        print(format_result(out))
+    sys.stdout.flush()
+    if result.interrupted == "SIGTERM":
+        return 143
+    if result.interrupted == "SIGINT":
+        return 130
+    return 1 if result.aborted else 0
+
+
+TABLE_ROWS = (
+    ("max |xe|", "max_xe_m", "m", "{:.4f}"), ("RMS xe", "rms_xe_m", "m", "{:.4f}"),
+    ("max |ye|", "max_ye_m", "m", "{:.4f}"), ("RMS ye", "rms_ye_m", "m", "{:.4f}"),
+    ("max |θe|", "max_theta_e_deg", "deg", "{:.2f}"), ("RMS θe", "rms_theta_e_rad", "rad", "{:.4f}"),
+    ("convergence", "convergence_s", "s", "{:.1f}"),
+)
+
+
+def format_result(out: dict[str, Any], paper: bool = True) -> str:
+    """Table II-style text: estimated pose, ground truth (if any), the paper's bar."""
+    from controller.metrics import PAPER_BAR, PAPER_CONVERGENCE_S
+
+    est, tru = out.get("metrics") or {}, out.get("truth_metrics")
+    cols = ["estimated"] + (["truth"] if tru else []) + (["paper bar"] if paper else [])
+    lines = [f"{out.get('controller')} on {out.get('trajectory')} ({out.get('robot')}, "
+             f"{'lockstep' if out.get('lockstep') else 'real time'})",
+             f"{'':<16}" + "".join(f"{c:>12}" for c in cols)]
+
+    def cell(v: Any, fmt: str) -> str:
+        return f"{'-':>12}" if v is None else f"{fmt.format(v):>12}"
+
+    for label, key, unit, fmt in TABLE_ROWS:
+        row = f"{label + ' (' + unit + ')':<16}{cell(est.get(key), fmt)}"
+        if tru:
+            row += cell(tru.get(key), fmt)
+        if paper:
+            row += cell(PAPER_BAR.get(key, PAPER_CONVERGENCE_S if key == "convergence_s" else None), fmt)
+        lines.append(row)
+    status = "ABORTED: " + str(out.get("reason")) if out.get("aborted") else "completed"
+    lines.append(f"{status}; {out.get('cycles')} cycles, {out.get('duration_s', 0):.1f} s trajectory time, "
+                 f"{out.get('late')} late, {out.get('missed')} missed, {out.get('wall_s', 0):.2f} s wall")
+    if out.get("log"):
+        lines.append(f"log: {out['log']}")
+    return "\n".join(lines)
