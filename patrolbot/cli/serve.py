@@ -1,0 +1,148 @@
+"""`patrolbot serve ROBOT`: the driver as a long-running service (state on Zenoh, commands, MCAP)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import signal
+from typing import Any
+
+from ..errors import UnavailableError, UsageError
+from ._common import add_robot_argument, open_robot_from_args
+
+log = logging.getLogger("patrolbot.serve")
+
+EPILOG = """commands (JSON payloads; put, or get for an acknowledgement):
+  patrolbot/<robot>/cmd/vel     {"v": m/s, "w": rad/s}   streamed; stop after --cmd-timeout of silence
+  patrolbot/<robot>/cmd/stop    {}                       VEL 0 + RVEL 0 (ends a trajectory run)
+  patrolbot/<robot>/cmd/estop   {}                       emergency stop (ends a trajectory run)
+  patrolbot/<robot>/cmd/enable  {"enable": true|false}   motor power
+  patrolbot/<robot>/cmd/run     {"trajectory": "fig5", "controller": "smc", "initial_error": [x, y, deg]}
+  patrolbot/<robot>/cmd/cancel  {}                       end a trajectory run
+Out-of-range, malformed or unknown commands are refused (never clipped), counted in state/link
+(cmd_rejected, cmd_malformed) and explained on patrolbot/<robot>/log.
+
+examples:
+  patrolbot serve /dev/serial/by-id/usb-FTDI_...-port0 --zenoh-config lan --log /var/lib/patrolbot/serve.mcap
+  patrolbot serve tcp://127.0.0.1:8101 --max-vel 500 --max-rotvel 60
+  patrolbot serve sim://   (the bundled emulator, in real time)
+"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from ..telemetry.zenoh_config import add_zenoh_arguments
+
+    p = subparsers.add_parser(
+        "serve", help="run the driver as a service: state on Zenoh, validated commands, watchdog",
+        description="Connect to ROBOT and serve it until SIGINT/SIGTERM: every SIP's state on "
+                    "patrolbot/<robot>/state/..., commands on patrolbot/<robot>/cmd/..., a liveliness "
+                    "token, optionally an MCAP log. Reconnects with backoff; on exit the robot is "
+                    "stopped, its motors disabled and the link closed (exit 0). Under systemd "
+                    "(Type=notify) it reports READY=1, WATCHDOG=1 and STATUS=.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_robot_argument(p)
+    p.add_argument("--log", metavar="FILE.mcap", default=None,
+                   help="record everything published (and every command received) to an MCAP file")
+    p.add_argument("--cmd-timeout", type=float, default=0.5, metavar="S",
+                   help="stop the robot when cmd/vel has been silent for S seconds (default 0.5; "
+                        "0 turns the watchdog off)")
+    p.add_argument("--max-vel", type=float, default=None, metavar="MM_S",
+                   help="refuse cmd/vel faster than this (default: the robot's TransVelMax)")
+    p.add_argument("--max-rotvel", type=float, default=None, metavar="DEG_S",
+                   help="refuse cmd/vel turning faster than this (default: the robot's RotVelMax)")
+    p.add_argument("--reconnect-max", type=float, default=5.0, metavar="S",
+                   help="longest wait between reconnection attempts (default 5)")
+    add_zenoh_arguments(p)
+    p.set_defaults(func=run)
+
+
+def _options(args: argparse.Namespace):
+    from ..service import ServiceOptions
+
+    def positive(name: str, value: float | None, allow_zero: bool = False) -> None:
+        if value is None:
+            return
+        ok = math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+        if not ok:
+            raise UsageError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} number, "
+                             f"got {value}")
+
+    positive("--cmd-timeout", args.cmd_timeout, allow_zero=True)
+    positive("--max-vel", args.max_vel)
+    positive("--max-rotvel", args.max_rotvel)
+    positive("--reconnect-max", args.reconnect_max)
+    return ServiceOptions(cmd_timeout_s=args.cmd_timeout, max_vel_mm_s=args.max_vel,
+                          max_rotvel_deg_s=args.max_rotvel,
+                          reconnect_initial_s=min(0.5, args.reconnect_max),
+                          reconnect_max_s=args.reconnect_max)
+
+
+def _zenoh_opener(args: argparse.Namespace):
+    """Check the Zenoh config now (exit 78 before touching the robot); open it once connected."""
+    from ..telemetry.zenoh_config import zenoh_explicit, zenoh_from_args
+
+    conf = zenoh_from_args(args)
+    if conf is None:
+        return None
+    explicit = zenoh_explicit(args)
+
+    def open_it() -> Any:
+        from ..telemetry.zenoh_sink import open_session
+
+        try:
+            return open_session(conf)
+        except UnavailableError as exc:
+            if explicit:
+                raise
+            log.warning("%s; serving without Zenoh", exc)
+            return None
+
+    return open_it
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..sdnotify import Notifier
+    from ..service import RobotService
+
+    options = _options(args)
+    opener = _zenoh_opener(args)
+    if args.robot_id is not None:
+        from ..telemetry.records import check_robot_id
+
+        try:
+            check_robot_id(args.robot_id)
+        except ValueError as exc:
+            raise UsageError(f"--robot-id: {exc}") from None
+
+    def open_robot() -> Any:
+        # Real time always (a service is not stepped); the driver itself reconnects after a loss.
+        return open_robot_from_args(args, lockstep=False, auto_reconnect=True,
+                                    reconnect_initial_s=options.reconnect_initial_s,
+                                    reconnect_max_s=options.reconnect_max_s)
+
+    service = RobotService(open_robot, options, zenoh_session=opener, log_path=args.log,
+                           robot_id=args.robot_id, notifier=Notifier())
+
+    # First SIGINT/SIGTERM: a clean stop (the loop ends within a quarter second, then stop,
+    # ENABLE 0, CLOSE, MCAP finished). A second one interrupts whatever is still waiting.
+    def on_signal(signum: int, frame: Any) -> None:  # noqa: ARG001
+        if service.stopping:
+            raise KeyboardInterrupt
+        log.info("signal %d: stopping", signum)
+        service.request_stop()
+
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            previous[sig] = signal.signal(sig, on_signal)
+        except ValueError:  # not the main thread (tests calling main() from a thread)
+            pass
+    try:
+        return service.serve()
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
