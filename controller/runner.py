@@ -115,7 +115,7 @@ def run_tracking(
         elif sim_overrides:
             raise UsageError("--set overrides need a sim:// robot")
         lockstep = (is_sim if realtime is None else not realtime)
-        fixed = robot_params if isinstance(robot_params, RobotParams) else None
+        fixed = params0 if robot_params is not None else None  # else chosen from the subclass
         rob = Robot(robot_str, baud=baud, params=fixed,
                     pose_source=pose_source, lockstep=lockstep, link_timeout_s=link_timeout_s,
                     connect_timeout_s=connect_timeout_s, tcp_connect_timeout_s=min(3.0, connect_timeout_s),

@@ -49,7 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "(default 0,0,0; the paper's Fig. 9 is 0.3,0.3,0)")
     p.add_argument("--pose-source", choices=("sip", "encoder"), default="sip",
                    help="pose from the SIP odometry (default) or the encoder-tick estimator")
-    p.add_argument("--command", choices=("vel", "vel2"), default="vel",
+    p.add_argument("--command", dest="command_mode", choices=("vel", "vel2"), default="vel",
                    help="VEL + RVEL (default) or VEL2 wheel speeds from (30)")
     p.add_argument("--settle", type=float, default=5.0, metavar="S",
                    help="keep tracking S seconds after the reference ends (default 5)")
@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
         pass  # real robots always run in real time; the flag is harmless there
     result = run_tracking(
         args.robot, args.trajectory, controller=args.controller, gains=args.gains, initial_error=ie,
-        pose_source=args.pose_source, command=args.command, settle_s=args.settle,
+        pose_source=args.pose_source, command=args.command_mode, settle_s=args.settle,
         realtime=True if args.realtime else None, scenario=args.scenario,
         sim_overrides=args.sim_set or None, log_path=args.log, sinks=zenoh_sinks(args),
         robot_params=args.robot_params, robot_id=args.robot_id, baud=args.baud,
