@@ -1,0 +1,169 @@
+"""The loop's safe stops, checked on the emulator side: stale SIPs, an exception in the law.
+
+The emulator runs over real TCP on 127.0.0.1 with a Link that records every command it receives
+(time-stamped) and can stop sending (SIPs paused, the link itself stays up).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from controller.laws import make_law
+from controller.loop import LoopConfig, TrackingLoop
+from controller.runner import run_tracking
+from controller.trajectory import load_trajectory
+from patrolbot.params import load_robot_params
+from patrolbot.protocol.commands import Cmd, decode_command
+from patrolbot.protocol.framing import PacketReader
+from patrolbot.robot import Robot
+from sim_server.listeners import Link
+from sim_server.scenario import load_scenario
+from sim_server.server import EmulatorServer
+
+
+class Recorder(Link):
+    """Records (time, cmd, value) of every client packet; `mute` drops everything sent to the client."""
+
+    def __init__(self) -> None:
+        self.reader = PacketReader()
+        self.cmds: list[tuple[float, int, int | None]] = []
+        self.mute = False
+        self.muted_at: float | None = None
+        self.last_out: float | None = None
+        self._lock = threading.Lock()
+
+    def inbound(self, data: bytes, now: float) -> bytes:
+        with self._lock:
+            for body in self.reader.feed(data):
+                c = decode_command(body)
+                self.cmds.append((now, c.cmd, c.value))
+        return data
+
+    def outbound(self, data: bytes, now: float) -> bytes:
+        if self.mute:
+            return b""
+        self.last_out = now
+        return data
+
+    def pause(self) -> None:
+        self.muted_at = time.monotonic()
+        self.mute = True
+
+    def after(self, t: float) -> list[tuple[float, int, int | None]]:
+        with self._lock:
+            return [c for c in self.cmds if c[0] >= t]
+
+
+@pytest.fixture
+def emu():
+    """(server, recorder, tcp robot string) with lockstep allowed."""
+    rec = Recorder()
+    server = EmulatorServer(load_robot_params("patrolbot"), load_scenario("nominal"), port=0,
+                            allow_lockstep=True, link_factory=lambda e: rec)
+    server.start()
+    try:
+        yield server, rec, f"tcp://{server.endpoints[0]['tcp']}"
+    finally:
+        server.stop()
+
+
+NAMES = {Cmd.VEL: "VEL", Cmd.RVEL: "RVEL", Cmd.VEL2: "VEL2", Cmd.ENABLE: "ENABLE", Cmd.CLOSE: "CLOSE",
+         Cmd.SIM_STEP: "STEP"}
+
+
+def names(cmds) -> list[tuple[str, int | None]]:
+    """(name, value) of each command with an argument (SYNC0-2 have none; CLOSE 1 shares 2 with SYNC2)."""
+    return [(NAMES.get(c, str(c)), v) for _, c, v in cmds if v is not None]
+
+
+def test_stale_sips_stop_within_300ms_then_disable_and_close(emu):
+    server, rec, url = emu
+
+    def on_cycle(k, st, out):
+        if k == 25:  # 2.5 s into fig5: the robot is moving
+            rec.pause()
+
+    t0 = time.monotonic()
+    res = run_tracking(url, "fig5", realtime=True, sim_overrides=None, on_cycle=on_cycle,
+                       connect_timeout_s=5.0)
+    assert res.aborted and res.reason.startswith("stale"), res.reason
+    assert not res.lockstep and res.cycles == 26
+    assert time.monotonic() - t0 < 8.0
+    after = rec.after(rec.muted_at)
+    seq = names(after)
+    # the first thing after the pause that is not the held command re-sent: VEL 0 and RVEL 0
+    i_vel0 = seq.index(("VEL", 0))
+    assert ("RVEL", 0) in seq[i_vel0:i_vel0 + 2]
+    t_stop = after[i_vel0][0]
+    # the last SIP left at most one cycle before the pause; the stop follows within 300 ms of it
+    assert t_stop - rec.last_out <= 0.3 + 0.08, (t_stop - rec.last_out)
+    assert t_stop - rec.last_out >= 0.25  # and not before the state was actually stale
+    moving = [v for n, v in seq[:i_vel0] if n == "VEL"]
+    assert all(v != 0 for v in moving)  # nothing but the stop after the data went stale
+    tail = seq[i_vel0:]
+    assert ("ENABLE", 0) in tail and tail.index(("ENABLE", 0)) < tail.index(("CLOSE", 1))
+
+
+def test_exception_in_the_law_stops_disables_and_closes(emu):
+    server, rec, url = emu
+    law = make_law("smc")
+    real_step = law.step
+    calls = {"n": 0}
+
+    def failing_step(st, ref, dt):
+        calls["n"] += 1
+        if calls["n"] == 40:
+            raise ZeroDivisionError("boom in the law")
+        return real_step(st, ref, dt)
+
+    law.step = failing_step  # type: ignore[method-assign]
+    robot = Robot(url, lockstep=True, sim_stat=True, connect_timeout_s=5.0)
+    robot.connect()
+    try:
+        assert robot.info.lockstep
+        t_fail = {}
+
+        def on_cycle(k, st, out):
+            t_fail["t"] = time.monotonic()
+
+        res = TrackingLoop(robot, law, load_trajectory("fig5"), LoopConfig(), on_cycle=on_cycle).run()
+        assert res.aborted and "ZeroDivisionError" in res.reason and "boom" in res.reason
+        assert res.cycles == 39
+        # the robot was brought to rest before the motors were disabled
+        assert abs(robot.latest.v) < 0.01
+    finally:
+        robot.close()
+    seq = names(rec.after(t_fail["t"]))
+    i = seq.index(("VEL", 0))
+    assert ("RVEL", 0) in seq[i:i + 2]
+    assert seq.index(("ENABLE", 0)) > i
+    assert ("CLOSE", 1) in seq and seq.index(("CLOSE", 1)) > seq.index(("ENABLE", 0))
+    fw = server.robot(0).firmware
+    assert abs(fw.plant.v) < 0.01 and abs(fw.plant.w) < 0.01
+
+
+def test_refused_motion_aborts(emu):
+    server, rec, url = emu
+    robot = Robot(url, lockstep=True, connect_timeout_s=5.0)
+    robot.connect()
+    try:
+        robot.enable(False)  # the loop's commands are then refused by the driver
+        res = TrackingLoop(robot, make_law("smc"), load_trajectory("circle"), LoopConfig()).run()
+    finally:
+        robot.close()
+    assert res.aborted and "refused" in res.reason and res.cycles <= 6
+
+
+def test_link_loss_aborts_with_link_reason(emu):
+    server, rec, url = emu
+
+    def on_cycle(k, st, out):
+        if k == 10:
+            server.stop()  # the emulator dies: the socket closes
+
+    res = run_tracking(url, "circle", realtime=True, on_cycle=on_cycle, connect_timeout_s=5.0)
+    assert res.aborted and (res.reason.startswith("link") or res.reason.startswith("stale")), res.reason
+    assert res.cycles == 11
