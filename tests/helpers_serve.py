@@ -144,8 +144,9 @@ class ServiceThread:
             raise self.error
 
 
-def client(ep: str, **extra: Any) -> zenoh.Session:
-    return zenoh.open(loopback_conf(connect=[ep], mode="client", extra=extra or None))
+def client(ep: str, mode: str = "client", **extra: Any) -> zenoh.Session:
+    """A session connecting to `ep` (mode "peer" keeps retrying when `ep` is not up yet)."""
+    return zenoh.open(loopback_conf(connect=[ep], mode=mode, extra=extra or None))
 
 
 def wait_subscribed(session: zenoh.Session, col: Collector, stream: str = "state/pose",

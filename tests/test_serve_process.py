@@ -1,0 +1,144 @@
+"""A real `patrolbot serve` process: sd_notify, SIGTERM/SIGINT clean exit, MCAP finished, CLI errors."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+from helpers_serve import RID, Collector, Emulator, client, endpoint, free_port, latest, put_json, wait_until
+
+from patrolbot.protocol.commands import Cmd
+from patrolbot.sdnotify import Notifier
+from patrolbot.telemetry.mcap_log import is_finished, iter_log
+
+CMD = f"patrolbot/{RID}/cmd"
+
+
+class NotifySocket:
+    """What systemd would see: every datagram sent to $NOTIFY_SOCKET."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self.sock.bind(path)
+        self.sock.settimeout(0.1)
+        self.messages: list[tuple[float, str]] = []
+        self._stop = False
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self._stop:
+            try:
+                data = self.sock.recv(4096)
+            except (TimeoutError, OSError):
+                continue
+            self.messages.append((time.monotonic(), data.decode()))
+
+    def lines(self) -> list[str]:
+        return [line for _, m in list(self.messages) for line in m.split("\n")]
+
+    def close(self) -> None:
+        self._stop = True
+        self.thread.join(1)
+        self.sock.close()
+
+
+def serve(url: str, ep: str, *extra: str, env: dict | None = None) -> subprocess.Popen:
+    argv = [sys.executable, "-m", "patrolbot", "--log-level", "INFO", "serve", url, "--zenoh-listen", ep,
+            *extra]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_signal_stops_disables_closes_and_finishes_the_log(tmp_path, sig):
+    emu = Emulator()
+    ep = endpoint(free_port())
+    notify = NotifySocket(str(tmp_path / "notify.sock"))
+    log = tmp_path / "serve.mcap"
+    proc = serve(emu.url, ep, "--log", str(log),
+                 env={"NOTIFY_SOCKET": notify.path, "WATCHDOG_USEC": "1000000"})
+    sess = client(ep, mode="peer")  # a peer waits for the endpoint to come up
+    try:
+        col = Collector(sess, f"patrolbot/{RID}/**")
+        assert wait_until(lambda: latest(col, "state/pose") is not None, 15.0), "no state from serve"
+        assert wait_until(lambda: any(line == "READY=1" for line in notify.lines()), 2.0)
+        for _ in range(12):
+            put_json(sess, f"{CMD}/vel", {"v": 0.3, "w": 0.1})
+            time.sleep(0.1)
+        assert emu.speed()[0] > 0.2
+        t_sig = time.monotonic()
+        proc.send_signal(sig)  # mid-stream: the watchdog has not stopped it yet
+        rc = proc.wait(timeout=10)
+        err = proc.stderr.read().decode()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        sess.close()
+    try:
+        assert rc == 0, err
+        assert "Traceback" not in err
+        # on the robot's side: VEL 0 (+ RVEL 0), then ENABLE 0, then CLOSE, in that order
+        after = [(s.cmd, s.value) for s in emu.link.commands(since=t_sig)
+                 if s.cmd in (Cmd.VEL, Cmd.RVEL, Cmd.ENABLE, Cmd.CLOSE)]
+        assert after[-1][0] == Cmd.CLOSE, after
+        i_enable = max(i for i, c in enumerate(after) if c == (Cmd.ENABLE, 0))
+        i_vel0 = min(i for i, c in enumerate(after) if c == (Cmd.VEL, 0))
+        assert i_vel0 < i_enable < len(after) - 1
+        assert wait_until(lambda: not emu.emu.session.is_open and abs(emu.speed()[0]) < 1e-3, 2.0)
+        assert not emu.emu.firmware.motors_enabled
+        # the MCAP file was finished and renamed; it holds state, the log lines and the command audit
+        assert log.exists() and not (tmp_path / "serve.mcap.active").exists() and is_finished(log)
+        topics = [m.topic for m in iter_log(log)]
+        for s in ("state/pose", "state/link", "state/info", "log", "cmd/vel"):
+            assert f"patrolbot/{RID}/{s}" in topics, s
+        assert topics.count(f"patrolbot/{RID}/cmd/vel") == 12
+        # systemd saw READY, STATUS lines, WATCHDOG pings (at most every 0.5 s) and STOPPING
+        lines = notify.lines()
+        assert any(line.startswith("STATUS=connected emu0001") for line in lines), lines
+        pings = [t for t, m in notify.messages if m == "WATCHDOG=1"]
+        assert len(pings) >= 2 and all(b - a > 0.45 for a, b in zip(pings, pings[1:]))
+        assert "STOPPING=1" in lines
+    finally:
+        notify.close()
+        emu.stop()
+
+
+@pytest.mark.parametrize("argv, code, text", [
+    (["serve", "sim://", "--cmd-timeout", "-1"], 2, "--cmd-timeout must be a non-negative number"),
+    (["serve", "sim://", "--max-vel", "nan"], 2, "--max-vel must be a positive number"),
+    (["serve", "sim://", "--robot-id", "Bad Id"], 2, "--robot-id"),
+    (["serve", "sim://", "--zenoh-config", "/nonexistent.json5"], 78, "zenoh config file not found"),
+    (["serve", "nonsense"], 2, ""),
+])
+def test_usage_errors_are_one_line(argv, code, text):
+    proc = subprocess.run([sys.executable, "-m", "patrolbot", *argv], capture_output=True, timeout=30)
+    err = proc.stderr.decode().strip().splitlines()
+    assert proc.returncode == code, err
+    assert len(err) == 1 and err[0].startswith("patrolbot serve: error:") and text in err[0], err
+
+
+def test_notifier_rate_limits_watchdog_and_is_silent_without_systemd(tmp_path):
+    assert not Notifier({}).enabled and Notifier({}).ready() is False
+    sock = NotifySocket(str(tmp_path / "n.sock"))
+    try:
+        n = Notifier({"NOTIFY_SOCKET": sock.path, "WATCHDOG_USEC": "2000000"})
+        assert n.watchdog_interval_s == 1.0
+        assert n.ready("up") and n.status("fine")
+        pings = [n.watchdog(t) for t in (0.0, 0.5, 0.99, 1.0, 1.5, 2.1)]
+        assert pings == [True, False, False, True, False, True]
+        assert wait_until(lambda: len(sock.messages) == 5, 2.0)
+        assert [m for _, m in sock.messages] == ["READY=1\nSTATUS=up", "STATUS=fine", "WATCHDOG=1",
+                                                 "WATCHDOG=1", "WATCHDOG=1"]
+        assert not Notifier({"NOTIFY_SOCKET": sock.path}).watchdog()  # no WatchdogSec: no pings
+        gone = Notifier({"NOTIFY_SOCKET": str(tmp_path / "missing.sock")})
+        assert gone.ready() is False and gone.errors == 1  # never raises
+    finally:
+        sock.close()
