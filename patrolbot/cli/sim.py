@@ -40,7 +40,14 @@ def register(subparsers) -> None:
                         "a 'robot.' prefix, a robot parameter (e.g. robot.firmware.watchdog_ms=1000)")
     p.add_argument("--seed", type=int, default=0, help="random seed (robot i uses SEED+i-1)")
     p.add_argument("--json", action="store_true", help="ready lines as JSON objects")
-    # Room for --zenoh... flags (ground-truth publishing) added by the telemetry side later.
+    from ..telemetry.zenoh_config import add_zenoh_arguments
+
+    # Ground truth on patrolbot/<robot>/sim/truth: off unless a Zenoh flag (or $ZENOH_CONFIG) asks
+    # for it, so a plain emulator for ARIA clients opens no Zenoh session at all.
+    add_zenoh_arguments(p)
+    p.epilog = ("ground truth: with --zenoh-config FILE|default|lan|secured, --zenoh-connect or "
+                "--zenoh-listen (or $ZENOH_CONFIG), each robot's true pose and speed is published on "
+                "patrolbot/<robot>/sim/truth once per SIP period; off by default and with --no-zenoh.")
     p.set_defaults(func=run)
 
 
@@ -84,8 +91,19 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     except ValueError:  # not the main thread (tests calling main() from a thread)
         pass
-    server.start()
+    truth = _truth_session(args)  # before binding: a bad Zenoh config fails fast (78/69)
+    publisher = None
     try:
+        server.start()
+    except BaseException:
+        if truth is not None:
+            truth.close()
+        raise
+    try:
+        if truth is not None:
+            from ..service.sim_truth import TruthPublisher
+
+            publisher = TruthPublisher(server, truth).start()
         for ep in server.endpoints:
             print(ready_line(ep, args.json), flush=True)
         # The dispatcher turns SIGTERM into Terminated (a KeyboardInterrupt) in this thread.
@@ -97,5 +115,21 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass  # SIGINT/SIGTERM: a requested, clean stop
     finally:
+        if publisher is not None:
+            publisher.close()
         server.stop()
+        if truth is not None:
+            truth.close()
     return 0
+
+
+def _truth_session(args: argparse.Namespace):
+    """The Zenoh session for sim/truth, or None (no Zenoh flag, or --no-zenoh)."""
+    from ..telemetry.zenoh_config import zenoh_explicit, zenoh_from_args
+
+    if getattr(args, "no_zenoh", False) or not zenoh_explicit(args):
+        return None
+    conf = zenoh_from_args(args)
+    from ..telemetry.zenoh_sink import open_session
+
+    return open_session(conf)

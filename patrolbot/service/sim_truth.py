@@ -1,0 +1,79 @@
+"""The emulator's ground truth on Zenoh (`patrolbot/<robot>/sim/truth`), for `patrolbot sim`.
+
+A sampler thread reads each emulated robot's truth once per SIP period of virtual time (brief
+reads under the robot's lock; the emulator never waits for Zenoh) and hands the record to a
+non-blocking ZenohSink. In lockstep it samples at most once per SIP period of wall time, and
+only when the virtual clock moved.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Any
+
+from ..telemetry import records as rec
+
+log = logging.getLogger("patrolbot.sim")
+
+
+class TruthPublisher:
+    """Publishes sim/truth for every robot of a started `EmulatorServer` on `session`."""
+
+    def __init__(self, server: Any, session: Any) -> None:
+        from ..telemetry.zenoh_sink import ZenohSink
+
+        self.server = server
+        self.session = session
+        self.emulators = [server.robot(i) for i in range(server.robots)]
+        self.sinks = [ZenohSink(None, emu.robot_id, "emulator", session=session) for emu in self.emulators]
+        self.published = 0
+        cycle = self.emulators[0].sip_cycle_s if self.emulators else 0.1
+        # the SIP period in wall time (scaled clocks run faster); lockstep samples at the nominal one
+        self.period_s = cycle if server.allow_lockstep else cycle / server.speed
+        self._last_vt: list[float | None] = [None] * len(self.emulators)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="sim-truth", daemon=True)
+
+    def start(self) -> TruthPublisher:
+        self._thread.start()
+        return self
+
+    def sample(self) -> int:
+        """Publish one truth record per robot whose clock moved since the last sample; how many."""
+        n = 0
+        for i, (emu, sink) in enumerate(zip(self.emulators, self.sinks)):
+            with emu.lock:
+                fw = emu.firmware
+                vt = fw.now
+                x, y, th = fw.truth
+                v, w = fw.truth_velocity
+            if vt == self._last_vt[i]:
+                continue
+            self._last_vt[i] = vt
+            t = time.time_ns()
+            sink.write(rec.make_record(emu.robot_id, "sim/truth", rec.sim_truth(t, vt, x, y, th, v, w), t))
+            n += 1
+        self.published += n
+        return n
+
+    def _run(self) -> None:
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                self.sample()
+            except Exception as exc:  # telemetry must never take the emulator down
+                log.warning("sim/truth sample failed: %s", exc)
+            next_t += self.period_s
+            delay = next_t - time.monotonic()
+            if delay < 0:  # fell behind (a stalled machine): skip, do not burst
+                next_t, delay = time.monotonic(), 0.0
+            self._stop.wait(delay)
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+        for sink in self.sinks:
+            sink.close()
