@@ -47,8 +47,12 @@ def test_report_json_equals_run_json_exactly(run_log, tmp_path):
     assert rep["aborted"] is ran["aborted"] is False
     if "cycles" in ran:
         assert rep["cycles"] == ran["cycles"]
-    if rep["cross_check"] is not None:
-        assert rep["cross_check"]["ok"], rep["cross_check"]
+    # the run logs its result: the report cross-checks it and has the run's JSON shape
+    assert rep["cross_check"] == {"ok": True, "diffs": {}}
+    assert set(ran) <= set(rep)
+    for k in set(ran) - {"log", "metrics", "truth_metrics", "extended"}:
+        assert rep[k] == ran[k], k
+    assert rep["extended"]["samples"] == ran["extended"]["samples"]
     assert len(rep["plots"]) == 4 and all(Path(f).stat().st_size > 15_000 for f in rep["plots"])
 
 
@@ -60,3 +64,18 @@ def test_report_via_make_report_on_recovered_copy(run_log, tmp_path):
     out = recover(log, tmp_path / "copy.mcap")  # a finished input is copied record by record
     res = make_report(out.output, plots=False)
     assert res["metrics"] == ran["metrics"] and res["truth_metrics"] == ran["truth_metrics"]
+
+
+def test_report_on_a_truncated_copy(run_log, tmp_path):
+    """A run killed mid-way leaves an unfinished file: the report reads its prefix and says so."""
+    from patrolbot.telemetry.report import make_report
+
+    log, ran = run_log
+    data = log.read_bytes()
+    cut = tmp_path / "cut.mcap.active"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    res = make_report(cut, tmp_path / "cut-figs")
+    assert res["finished"] is False and res["aborted"] is True and "not finished" in res["reason"]
+    assert 0 < res["cycles"] < ran["cycles"]
+    assert res["metrics"]["max_xe_m"] <= ran["metrics"]["max_xe_m"]
+    assert len(res["plots"]) == 4

@@ -26,8 +26,8 @@ log = logging.getLogger(__name__)
 
 # MCAP metadata record names a run may use for its final result (the `run --json` object)
 RESULT_METADATA = ("result", "run_result", "summary")
-# the summary fields copied into the report when the run logged them
-RESULT_FIELDS = ("reason", "cycles", "late", "missed", "duration_s", "controller", "trajectory", "robot")
+# recomputed from the records (or the report's own), never copied from the run's logged result
+RECOMPUTED = ("metrics", "truth_metrics", "extended", "cross_check", "plots", "log", "finished")
 
 # stream -> {column: path into the payload}
 COLUMNS: dict[str, dict[str, tuple[str, ...]]] = {
@@ -307,10 +307,8 @@ def build_result(run: RunLog) -> dict[str, Any]:
         meta = run.metadata.get(name)
         if isinstance(meta, dict) and isinstance(meta.get("name"), str):
             out[name] = meta["name"]
-    if logged:
-        for k in RESULT_FIELDS:
-            if k in logged:
-                out[k] = logged[k]
+    if logged:  # the run's own fields (reason, lockstep, timing, initial_error...): the same shape
+        out.update({k: v for k, v in logged.items() if k not in RECOMPUTED})
     out["extended"] = extended
     out["log"] = run.path
     out["finished"] = run.finished
