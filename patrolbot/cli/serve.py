@@ -43,8 +43,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_robot_argument(p)
-    p.add_argument("--log", metavar="FILE.mcap", default=None,
-                   help="record everything published (and every command received) to an MCAP file")
+    p.add_argument("--log", metavar="FILE.mcap|DIR/", default=None,
+                   help="record everything published (and every command received) to an MCAP file; "
+                        "a directory (or a path ending in /) gets serve-YYYYmmdd-HHMMSS.mcap per start")
     p.add_argument("--cmd-timeout", type=float, default=0.5, metavar="S",
                    help="stop the robot when cmd/vel has been silent for S seconds (default 0.5; "
                         "0 turns the watchdog off)")
@@ -102,6 +103,16 @@ def _zenoh_opener(args: argparse.Namespace):
     return open_it
 
 
+def _log_path(arg: str | None) -> str | None:
+    """--log as given, or a fresh time-stamped file in a directory (a restart keeps older logs)."""
+    import os
+    import time
+
+    if arg is None or not (arg.endswith(("/", os.sep)) or os.path.isdir(arg)):
+        return arg
+    return os.path.join(arg, time.strftime("serve-%Y%m%d-%H%M%S.mcap"))
+
+
 def run(args: argparse.Namespace) -> int:
     from ..sdnotify import Notifier
     from ..service import RobotService
@@ -122,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
                                     reconnect_initial_s=options.reconnect_initial_s,
                                     reconnect_max_s=options.reconnect_max_s)
 
-    service = RobotService(open_robot, options, zenoh_session=opener, log_path=args.log,
+    service = RobotService(open_robot, options, zenoh_session=opener, log_path=_log_path(args.log),
                            robot_id=args.robot_id, notifier=Notifier())
 
     # First SIGINT/SIGTERM: a clean stop (the loop ends within a quarter second, then stop,
