@@ -296,7 +296,7 @@ def build_result(run: RunLog) -> dict[str, Any]:
         "metrics": metrics, "truth_metrics": truth,
         "aborted": bool(logged.get("aborted")) if logged else not run.finished,
         "reason": None if run.finished or logged else "log not finished (run interrupted or crashed)",
-        "robot": run.robot,
+        "robot": run.robot, "robot_id": run.robot,
     }
     ref = run.get("control/reference")
     out["cycles"] = len(run.get("control/error") or ())
@@ -388,7 +388,8 @@ def format_table(result: dict[str, Any]) -> str:
     status = "ABORTED" if result.get("aborted") else "completed"
     if result.get("reason"):
         status += f" ({result['reason']})"
-    lines.append(f"run {status}; {result.get('cycles', 0)} cycles; robot {result.get('robot')}")
+    lines.append(f"run {status}; {result.get('cycles', 0)} cycles; robot "
+                 f"{result.get('robot_id') or result.get('robot')}")
     cc = result.get("cross_check")
     if cc is not None:
         lines.append("matches the run's logged result" if cc["ok"] else
