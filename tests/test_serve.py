@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import threading
 import time
 
 import pytest
@@ -16,9 +17,11 @@ from helpers_serve import (
     RID,
     Collector,
     Emulator,
+    RecordingLink,
     ServiceThread,
     ask,
     client,
+    free_port,
     latest,
     payloads,
     put_json,
@@ -224,3 +227,59 @@ def test_cmd_cancel_ends_a_run(rig):
     assert wait_until(lambda: abs(emu.speed()[0]) < 1e-3, 2.0)
     enable = emu.link.commands(Cmd.ENABLE)
     assert enable and enable[-1].value == 0  # the loop's safe stop disables the motors
+
+
+def _emulator_on(port: int, link):
+    from patrolbot.params import load_robot_params
+    from sim_server.scenario import load_scenario
+    from sim_server.server import EmulatorServer
+
+    return EmulatorServer(load_robot_params("patrolbot"), load_scenario("nominal"), port=port,
+                          link_factory=lambda emu: link).start()
+
+
+def test_robot_lost_and_back_the_service_keeps_serving(rig):
+    emu, svc, sess, col = rig
+    port = int(emu.url.rsplit(":", 1)[1])
+    emu.server.stop()  # the robot vanishes (power off, cable pulled)
+    assert wait_until(lambda: latest(col, "state/link")["state"] in ("lost", "closed"), 3.0)
+    ok, ack = ask(sess, f"{CMD}/vel", {"v": 0.1})
+    assert not ok and "not connected" in ack["reason"]
+    time.sleep(1.0)
+    emu.server = _emulator_on(port, emu.link)  # ... and comes back on the same port
+    emu.emu = emu.server.robot(0)
+    n = len(payloads(col, "state/pose"))
+    assert wait_until(lambda: len(payloads(col, "state/pose")) > n + 10, 10.0), "no state after the return"
+    assert latest(col, "state/link")["state"] == "connected"
+    assert latest(col, "state/link")["counters"]["reconnects"] >= 1
+    logs = [p["message"] for p in payloads(col, "log")]
+    assert any("no state from the robot" in m for m in logs)
+    assert any("link to the robot is back" in m for m in logs)
+    for _ in range(6):
+        assert ask(sess, f"{CMD}/vel", {"v": 0.2})[0]
+        time.sleep(0.1)
+    assert emu.speed()[0] > 0.05
+
+
+def test_service_waits_for_a_robot_that_is_not_there_yet():
+    port = free_port()
+    link = RecordingLink()
+    server = None
+
+    def late_start():
+        nonlocal server
+        time.sleep(1.5)
+        server = _emulator_on(port, link)
+
+    starter = threading.Thread(target=late_start)
+    starter.start()
+    t0 = time.monotonic()
+    svc = ServiceThread(f"tcp://127.0.0.1:{port}")
+    try:
+        assert time.monotonic() - t0 >= 1.4  # ready only once connected
+        assert svc.service.robot.connected and svc.service.robot_id == RID
+    finally:
+        starter.join()
+        svc.stop()
+        if server is not None:
+            server.stop()
