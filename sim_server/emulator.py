@@ -44,6 +44,7 @@ class EmulatorStats:
     bytes_in: int = 0
     dropped_bytes: int = 0
     checksum_errors: int = 0
+    restarts: int = 0  # power-on resets after an injected crash
 
 
 class RobotEmulator:
@@ -93,6 +94,19 @@ class RobotEmulator:
             self.session = self._new_session()
             self.session_over = False
             self.stats.sessions += 1
+
+    def power_on(self, real_now: float) -> None:
+        """Restart after a crash (fault injection): power-on firmware, clock at 0, no session."""
+        with self.lock:
+            self._fold_counters()
+            self.session = self._new_session()
+            self.session_over = False
+            self.firmware.reset()
+            self.clock = VirtualClock(real_now, speed=self.clock.speed)
+            self._vt = 0.0
+            self._next_sip = None
+            self._out.clear()
+            self.stats.restarts += 1
 
     def end_session(self, real_now: float) -> None:
         """The client went away (EOF, error, replaced) without CLOSE: stop as CLOSE would."""

@@ -38,7 +38,9 @@ class Link:
 
     `inbound`/`outbound` may return fewer, other or no bytes; bytes held back (latency) are
     returned later by `due(now)`; `next_deadline()` tells the thread when to ask. `severed(now)`
-    True makes the endpoint drop the connection. `reset()` runs on every new connection.
+    True makes the endpoint drop the connection. `down(now)` True is a crashed emulator: the
+    endpoint closes its sockets and, once it turns False, listens again in the power-on state
+    (sim_server/faults.py). `reset()` runs on every new connection.
     """
 
     def inbound(self, data: bytes, now: float) -> bytes:
@@ -55,6 +57,9 @@ class Link:
         return None
 
     def severed(self, now: float) -> bool:
+        return False
+
+    def down(self, now: float) -> bool:
         return False
 
     def reset(self) -> None:
@@ -249,6 +254,11 @@ class TcpEndpoint(Endpoint):
             pass
 
     def tick(self, sel, now: float) -> None:
+        if self.link.down(now):
+            self._crash(sel, now)
+            return
+        if self.lsock is None and not self._restart(sel, now):
+            return
         if self.client is None:
             return
         if self.link.severed(now):
@@ -268,6 +278,37 @@ class TcpEndpoint(Endpoint):
         elif idle >= self.preempt_idle_s and self._connection_waiting():
             # A silent (half-open, vanished) client must not lock the robot out forever.
             self._drop(sel, now, "idle, and another client is waiting")
+
+    def _crash(self, sel, now: float) -> None:
+        """Fault injection: the emulator dies; connections are refused until it restarts."""
+        if self.lsock is None:
+            return
+        if self.client is not None:
+            self._drop(sel, now, "emulator crash (fault)")
+        try:
+            sel.unregister(self.lsock)
+        except (KeyError, ValueError):
+            pass
+        self.lsock.close()
+        self.lsock = None  # type: ignore[assignment]
+
+    def _restart(self, sel, now: float) -> bool:
+        """After a crash: listen on the same port again, the robot in its power-on state."""
+        lsock = socket.socket(socket.AF_INET6 if ":" in self.host else socket.AF_INET, socket.SOCK_STREAM)
+        try:
+            lsock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            lsock.bind((self.host, self.port))
+            lsock.listen(8)
+            lsock.setblocking(False)
+        except OSError as exc:
+            lsock.close()
+            log.warning("%s: restart on port %d failed (%s); retrying", self.emu.robot_id, self.port, exc)
+            return False
+        self.lsock = lsock
+        self.emu.power_on(now)
+        sel.register(lsock, selectors.EVENT_READ, "listen")
+        log.info("%s: restarted on %s:%d", self.emu.robot_id, self.host, self.port)
+        return True
 
     def _connection_waiting(self) -> bool:
         try:
@@ -345,6 +386,16 @@ class PtyEndpoint(Endpoint):
             pass
 
     def tick(self, sel, now: float) -> None:
+        # A crashed emulator is silent on a serial line (the link drops every byte); it comes
+        # back in the power-on state.
+        if self.link.down(now):
+            self._down = True
+            return
+        if getattr(self, "_down", False):
+            self._down = False
+            self.out.clear()
+            self.emu.power_on(now)
+            self.emu.begin_session(now)
         # After CLOSE the emulator put the session back in WAIT itself (serial_line=True).
         self._expire_partial(now)
 

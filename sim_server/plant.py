@@ -147,6 +147,14 @@ class Plant:
                 or (self.target_v == 0.0 and self.target_w == 0.0
                     and self.trans_mode == TRANS_VEL and self.rot_mode == ROT_VEL))
 
+    def _stall_window(self) -> tuple[float, float, bool, bool] | None:
+        """(start, end, left blocked, right blocked) of the scenario's wheel-stall fault, or None."""
+        f = getattr(self.scenario, "faults", None)
+        if f is None or f.stall_at_s is None or f.stall_for_s <= 0:
+            return None
+        return (f.stall_at_s, f.stall_at_s + f.stall_for_s, f.stall_wheel in ("left", "both"),
+                f.stall_wheel in ("right", "both"))
+
     def _disturbed(self, t0: float, t1: float) -> bool:
         for p in self.scenario.pushes:
             if p.at_s < t1 and p.at_s + p.duration_s > t0:
@@ -205,6 +213,7 @@ class Plant:
         vt = wt = 0.0
         acc_v, dec_v, acc_w, dec_w = self.acc_v, self.dec_v, self.acc_w, self.dec_w
         two_l_nom, two_lt = 2.0 * l_nom, 2.0 * lt
+        blocked = self._stall_window()
 
         for _ in range(n):
             if varies:
@@ -361,6 +370,12 @@ class Plant:
             # ---- dynamics (7)
             v += (fl + fr) * inv_m * h
             w += lt * (fr - fl) * inv_i * h
+            if blocked is not None and blocked[0] <= t < blocked[1]:
+                # A blocked wheel does not turn: the body pivots about it (or stands, both blocked).
+                wl_n = 0.0 if blocked[2] else (v - lt * w) / rl
+                wr_n = 0.0 if blocked[3] else (v + lt * w) / rr
+                v = 0.5 * (wl_n * rl + wr_n * rr)
+                w = (wr_n * rr - wl_n * rl) / two_lt
             t += h
 
         # Snap a robot that has come to rest with nothing commanded to an exact rest.

@@ -175,9 +175,17 @@ class Faults:
     link_latency_ms: float = bounded(0.0, min=0, max=10000, unit="ms")  # extra delay on sent bytes
     link_jitter_ms: float = bounded(0.0, min=0, max=10000, unit="ms")
     fragment_bytes: int = bounded(0, min=0, max=258)  # >0: write in chunks of at most this many bytes
-    drop_at_s: float | None = bounded(None, min=0, unit="s")  # link goes silent at this time ...
-    drop_for_s: float = bounded(0.0, min=0, unit="s")  # ... for this long
-    crash_at_s: float | None = bounded(None, min=0, unit="s")  # emulator exits abruptly
+    fragment_min_bytes: int = bounded(1, min=1, max=258)  # ... and at least this many (random between)
+    drop_at_s: float | None = bounded(None, min=0, unit="s")  # link goes silent at this robot time ...
+    drop_for_s: float = bounded(0.0, min=0, max=3600, unit="s")  # ... for this long (wall time)
+    crash_at_s: float | None = bounded(None, min=0, unit="s")  # emulator dies abruptly (robot time) ...
+    # ... and back after this long (wall time) in the power-on state (null: never)
+    restart_after_s: float | None = bounded(1.0, min=0, max=3600, unit="s")
+    # Plant fault (sim_server/faults.py): a wheel blocked, e.g. against an obstacle; the PI then
+    # saturates and the SIP stall bit follows after drive.stall_time_s.
+    stall_at_s: float | None = bounded(None, min=0, unit="s")
+    stall_for_s: float = bounded(0.0, min=0, unit="s")
+    stall_wheel: Literal["left", "right", "both"] = "left"
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,8 @@ from patrolbot.errors import UnavailableError, UsageError
 from patrolbot.params import RobotParams
 
 from .emulator import RobotEmulator
-from .listeners import Endpoint, Link, LinkFactory, PtyEndpoint, RobotThread, TcpEndpoint
+from .faults import link_factory_for
+from .listeners import Endpoint, LinkFactory, PtyEndpoint, RobotThread, TcpEndpoint
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +55,8 @@ class EmulatorServer:
         self.scenario = scenario
         self.host, self.port, self.robots, self.pty = host, port, robots, pty
         self.speed, self.allow_lockstep, self.seed = speed, allow_lockstep, seed
-        self.link_factory = link_factory or (lambda emu: Link())
+        # Link faults of the scenario (sim_server/faults.py); a plain Link when there are none.
+        self.link_factory = link_factory or link_factory_for(scenario)
         # A silent client is replaced by a waiting one after the watchdog time by default.
         self.preempt_idle_s = (
             preempt_idle_s if preempt_idle_s is not None else params.firmware.watchdog_ms / 1000.0

@@ -35,7 +35,8 @@ def test_every_shipped_scenario_loads_and_says_what_it_models(name):
     text = (configs_dir() / "sim" / f"{name}.yaml").read_text(encoding="utf-8")
     header = [ln for ln in text.splitlines()[:3] if ln.startswith("#")]
     assert len(header) >= 1 and len(header[0]) > 20
-    assert sc.faults == Faults()  # link faults are off in every shipped file
+    if not name.startswith("fault-"):  # configs/sim/fault-*.yaml exist to inject faults
+        assert sc.faults == Faults()  # link faults are off in every other shipped file
 
 
 def test_case_b_matches_the_paper():
