@@ -55,6 +55,9 @@ class SessionTiming:
     refresh_s: float = 0.5  # PULSE when idle; held velocities re-sent at least this often
     close_gap_s: float = 0.1  # ENABLE 0 ... CLOSE 1
     sip_timeout_s: float = 0.5  # no SIP for this long = link lost
+    # Lockstep: no SIP this long after SIM_STEP = it was lost on the way; ask for one more cycle
+    # (what real time does by itself: the next SIP comes one cycle later). 0 = never.
+    lockstep_restep_s: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -160,6 +163,8 @@ class ClientSession:
         self.stale_closes = 0
         self.sync_step = 0
         self.steps_outstanding = 0
+        self.resteps = 0  # SIM_STEPs re-sent after a lost SIP (lockstep)
+        self._restep_at = 0.0
         self.last_sip: float | None = None
         self.commands_sent = 0
         self._out = bytearray()
@@ -286,6 +291,7 @@ class ClientSession:
         self._cmd(SIM_STEP, n, now)
         if self.steps_outstanding <= 0:
             self._step_sent = now
+            self._restep_at = now
         self.steps_outstanding += n
 
     # ---- internals ---------------------------------------------------------------------------
@@ -394,6 +400,7 @@ class ClientSession:
             if self.steps_outstanding > 0:
                 self.steps_outstanding -= 1
                 self._step_sent = now
+                self._restep_at = now
         if ptype == T_CONFIG and st != "config":
             return  # a late duplicate reply to a re-sent CONFIG request
         self._events.append(PacketReceived(ptype, body, now))
@@ -472,6 +479,11 @@ class ClientSession:
                 self.state = "lost"
                 self._events.append(LinkLost(f"no SIP within {self.t.sip_timeout_s:g} s of SIM_STEP"))
                 return
+            if (self.steps_outstanding > 0 and self.t.lockstep_restep_s
+                    and now - self._restep_at >= self.t.lockstep_restep_s):
+                self._cmd(SIM_STEP, 1, now)
+                self._restep_at = now
+                self.resteps += 1
         elif self.last_sip is not None and now - self.last_sip > self.t.sip_timeout_s:
             self.state = "lost"
             self._events.append(LinkLost(f"no SIP for {now - self.last_sip:.2f} s"))
