@@ -131,10 +131,27 @@ def test_signal_stops_cleanly_and_finishes_the_mcap(tmp_path, sig, code):
     assert "Traceback" not in stderr
 
 
-def test_realtime_equals_lockstep_within_noise(short):
+def test_realtime_equals_lockstep_within_noise(short, tmp_path):
+    """Also: with an MCAP log and a live Zenoh sink on, the real-time loop keeps its deadlines."""
+    import zenoh
+
+    from patrolbot.telemetry.zenoh_sink import ZenohSink
+    from tests.helpers_zenoh import Collector, endpoint, free_port, loopback_conf, wait_until
+
     kw = dict(initial_error=(0.15, 0.1, math.radians(5)), settle_s=0.5)
     lock = run_tracking("sim://", short, **kw)
-    real = run_tracking("sim://", short, realtime=True, **kw)
+    port = free_port()
+    pub = zenoh.open(loopback_conf(listen=[endpoint(port)]))
+    sub = zenoh.open(loopback_conf(connect=[endpoint(port)]))
+    try:
+        got = Collector(sub, "patrolbot/*/control/error")
+        time.sleep(0.3)  # let the sessions meet
+        real = run_tracking("sim://", short, realtime=True, log_path=tmp_path / "rt.mcap",
+                            sinks=lambda rid: [ZenohSink(None, rid, "run", session=pub)], **kw)
+        assert wait_until(lambda: len(got.keys()) >= real.cycles - 2, timeout=3.0), len(got.keys())
+    finally:
+        sub.close()
+        pub.close()
     assert lock.lockstep and not real.lockstep
     assert not lock.aborted and not real.aborted
     assert lock.cycles == real.cycles == round(4.7 / 0.1) + 1
