@@ -54,7 +54,10 @@ class RobotInfo:
 
 
 @dataclass
-class _Limits:
+class MotionLimits:
+    """Speed and acceleration limits in force (mm/s, deg/s, mm/s^2, deg/s^2): CONFIG tops and
+    current maxima when the firmware sent them, else the parameter set's."""
+
     trans_top: float
     rot_top: float
     trans_max: float
@@ -149,7 +152,7 @@ class Robot:
         self.params: RobotParams | None = params
         self._decoder: StateDecoder | None = None
         self._odom: EncoderOdometry | None = None
-        self._limits: _Limits | None = None
+        self._limits: MotionLimits | None = None
         self.latest: RobotState | None = None
         self._pending: tuple[StandardSip, bytes, float] | None = None
         self._pending_t = 0.0
@@ -427,7 +430,12 @@ class Robot:
             raise LinkError(f"not connected to {self.robot} (command refused, not queued)")
         return self.params
 
-    def _lim(self) -> _Limits:
+    @property
+    def limits(self) -> MotionLimits:
+        """A copy of the limits in force (LinkError when not connected)."""
+        return replace(self._lim())
+
+    def _lim(self) -> MotionLimits:
         if self._limits is None:
             raise LinkError(f"not connected to {self.robot} (command refused, not queued)")
         return self._limits
@@ -644,7 +652,7 @@ class Robot:
             self._odom = EncoderOdometry(ticks, params.physical.half_track_m)
         else:
             self._odom.ticks_per_mm = ticks
-        self._limits = _limits_from(params, cfg)
+        self._limits = motion_limits(params, cfg)
         serial = cfg.serial if cfg is not None and cfg.serial else None
         rid = self._robot_id or (serial or ev.name or "robot").lower()
         self.info = RobotInfo(self.robot, rid, ev.name, ev.robot_class, ev.subclass, serial, cfg, params,
@@ -810,7 +818,8 @@ def _round(x: float) -> int:
     return int(math.floor(x + 0.49))
 
 
-def _limits_from(params: RobotParams, cfg: Any | None) -> _Limits:
+def motion_limits(params: RobotParams, cfg: Any | None) -> MotionLimits:
+    """The limits a robot with these parameters and CONFIG packet (or None) enforces."""
     c = params.client
     if cfg is not None and cfg.trans_vel_top > 0 and cfg.rot_vel_top > 0:
         tt, rt = float(cfg.trans_vel_top), float(cfg.rot_vel_top)
@@ -818,6 +827,6 @@ def _limits_from(params: RobotParams, cfg: Any | None) -> _Limits:
         rm = float(cfg.rot_vel_max) if 0 < cfg.rot_vel_max <= rt else rt
         ta = float(cfg.trans_accel_top) if cfg.trans_accel_top > 0 else c.max_accel_mm_s2
         ra = float(cfg.rot_accel_top) if cfg.rot_accel_top > 0 else c.max_rot_accel_deg_s2
-        return _Limits(tt, rt, tm, rm, ta, ra)
-    return _Limits(c.max_velocity_mm_s, c.max_rot_velocity_deg_s, c.max_velocity_mm_s,
+        return MotionLimits(tt, rt, tm, rm, ta, ra)
+    return MotionLimits(c.max_velocity_mm_s, c.max_rot_velocity_deg_s, c.max_velocity_mm_s,
                    c.max_rot_velocity_deg_s, c.max_accel_mm_s2, c.max_rot_accel_deg_s2)

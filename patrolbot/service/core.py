@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import LinkError, PatrolbotError, UnavailableError
+from ..robot import MotionLimits
 from ..telemetry import records as rec
 from ..telemetry.bus import TelemetryBus
 from .commands import (
@@ -85,12 +86,9 @@ class Ack:
                            "kind": self.kind}).encode()
 
 
-def robot_limits(info: Any, options: ServiceOptions) -> tuple[float, float]:
-    """(mm/s, deg/s) a command may use: the robot's current maxima (CONFIG), tightened by options."""
-    c = info.params.client
-    cfg = info.config
-    vel = float(cfg.trans_vel_max) if cfg is not None and cfg.trans_vel_max > 0 else c.max_velocity_mm_s
-    rot = float(cfg.rot_vel_max) if cfg is not None and cfg.rot_vel_max > 0 else c.max_rot_velocity_deg_s
+def robot_limits(limits: MotionLimits, options: ServiceOptions) -> tuple[float, float]:
+    """(mm/s, deg/s) a command may use: the robot's current maxima, tightened by options."""
+    vel, rot = limits.trans_max, limits.rot_max
     if options.max_vel_mm_s is not None:
         vel = min(vel, options.max_vel_mm_s)
     if options.max_rotvel_deg_s is not None:
@@ -219,7 +217,7 @@ class RobotService:
         info = self.robot.info
         if self.robot_id is None:
             self.robot_id = info.robot_id
-        self.limits_mm = robot_limits(info, self.options)
+        self.limits_mm = robot_limits(self.robot.limits, self.options)
         self.bus = TelemetryBus(self.robot_id)
         if self._open_zenoh is not None:
             self.session = self._open_zenoh()
