@@ -31,6 +31,7 @@ STREAMS: dict[str, str] = {
     "control/surfaces": "patrolbot.SlidingSurfaces",
     "control/command": "patrolbot.ControlCommand",
     "control/timing": "patrolbot.LoopTiming",
+    "control/summary": "patrolbot.RunSummary",  # once, at the end of a run: the run --json object
     "sim/truth": "patrolbot.SimTruth",
     "log": "foxglove.Log",
 }

@@ -20,6 +20,10 @@ ANY_OBJ: dict[str, Any] = {"type": "object"}
 HEX: dict[str, Any] = {"type": "string", "pattern": "^[0-9a-f]*$"}
 
 
+_TABLE2_KEYS = ("max_xe_m", "rms_xe_m", "max_ye_m", "rms_ye_m", "max_theta_e_deg", "rms_theta_e_rad",
+                "convergence_s")
+
+
 def _nullable(s: dict[str, Any]) -> dict[str, Any]:
     return {"anyOf": [s, {"type": "null"}]}
 
@@ -128,6 +132,16 @@ _BODIES: dict[str, dict[str, Any]] = {
     ),
     "patrolbot.SimTruth": _obj(
         {"timestamp": TIME, "sim_time_s": NUM, "x": NUM, "y": NUM, "theta": NUM, "v": NUM, "omega": NUM}
+    ),
+    "patrolbot.RunSummary": _obj(
+        {
+            "timestamp": TIME,
+            "metrics": _obj({k: _nullable(NUM) for k in _TABLE2_KEYS}),
+            "truth_metrics": _nullable(_obj({k: _nullable(NUM) for k in _TABLE2_KEYS})),
+            "aborted": BOOL,
+            "reason": _nullable(STR),
+        },
+        extra=True,  # the rest of `patrolbot run --json` (cycles, timing, controller, ...)
     ),
     "patrolbot.Command": _obj(
         {
