@@ -23,7 +23,7 @@ from .trajectory import Reference, RobotLimits, load_trajectory
 
 log = logging.getLogger("controller.runner")
 
-SUMMARY_STREAM = "control/summary"  # published at the end if records.STREAMS declares it
+SUMMARY_STREAM = "control/summary"  # the final result, also stored as MCAP metadata "result"
 
 
 def run_tracking(
@@ -203,7 +203,4 @@ def _write_metadata(logger: Any, rob: Any, params: Any, ref: Reference, traj_src
 def _publish_summary(bus: Any, result: RunResult) -> None:
     from patrolbot.telemetry import records as rec
 
-    if SUMMARY_STREAM not in rec.STREAMS:
-        return  # the stream is not declared yet; the MCAP 'result' metadata carries the same object
-    payload = {"timestamp": rec.stamp(time.time_ns()), **result.as_dict()}
-    bus.publish(SUMMARY_STREAM, payload)
+    bus.publish(SUMMARY_STREAM, rec.run_summary(time.time_ns(), result.as_dict()))

@@ -33,6 +33,9 @@ def sample_payloads() -> dict[str, dict]:
         "control/surfaces": r.surfaces(T, 0.1, -0.2),
         "control/command": r.command(T, 0.4, 0.1, 0.37, 0.43, 0.2, 0.0),
         "control/timing": r.timing(T, 0.1002, 1, 0, 0.0021),
+        "control/summary": r.run_summary(T, {"metrics": {k: 0.01 for k in (
+            "max_xe_m", "rms_xe_m", "max_ye_m", "rms_ye_m", "max_theta_e_deg", "rms_theta_e_rad")} | {
+            "convergence_s": None}, "truth_metrics": None, "aborted": False, "reason": None, "cycles": 3}),
         "sim/truth": r.sim_truth(T, 12.3, 1.0, 2.0, 0.3, 0.4, 0.1),
         "log": r.log(T, "WARNING", "battery low", "patrolbot.robot", "robot.py", 42),
         "cmd/vel": r.command_received(T, "vel", {"v": 0.2, "omega": 0.0}, False, "over the limit"),

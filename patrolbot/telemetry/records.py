@@ -211,6 +211,11 @@ def timing(t_ns: int, period_s: float, late: int = 0, missed: int = 0,
             "sip_to_command_s": None if sip_to_command_s is None else float(sip_to_command_s)}
 
 
+def run_summary(t_ns: int, result: dict[str, Any]) -> dict[str, Any]:
+    """patrolbot.RunSummary: the `patrolbot run --json` object, once at the end of a run."""
+    return {"timestamp": stamp(t_ns), **result}
+
+
 def sim_truth(t_ns: int, sim_time_s: float, x: float, y: float, theta: float, v: float,
               omega: float) -> dict[str, Any]:
     """patrolbot.SimTruth: the emulator's ground-truth pose."""
