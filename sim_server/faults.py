@@ -219,18 +219,26 @@ FAULT_HELP = (
 )
 
 
+USAGE = {
+    "loss": "loss=PCT", "corrupt": "corrupt=PCT", "latency": "latency=MS", "jitter": "jitter=MS",
+    "fragment": "fragment=MAX or MIN..MAX", "drop": "drop=AT:FOR", "crash": "crash=AT[:RESTART|never]",
+    "stall": "stall=AT:FOR[:left|right|both]", "estop": "estop=AT[:RELEASE]",
+    "battery": "battery=VOLTS[:SAG_V_PER_H]",
+}
+
+
 def _num(name: str, text: str) -> str:
     try:
         float(text)
     except ValueError:
-        raise UsageError(f"--fault {name}: {text!r} is not a number ({FAULT_HELP})") from None
+        raise UsageError(f"--fault {name}={text}: {text!r} is not a number") from None
     return text
 
 
 def _parts(name: str, value: str, lo: int, hi: int) -> list[str]:
     parts = value.split(":")
     if not lo <= len(parts) <= hi or any(p == "" for p in parts):
-        raise UsageError(f"--fault {name}={value}: expected {lo}..{hi} ':'-separated values ({FAULT_HELP})")
+        raise UsageError(f"--fault {name}={value}: expected {USAGE[name]}")
     return parts
 
 
@@ -242,7 +250,7 @@ def fault_overrides(items: list[str]) -> list[str]:
             name, eq, value = spec.partition("=")
             name, value = name.strip().lower(), value.strip()
             if not eq or not value:
-                raise UsageError(f"--fault {spec!r}: expected NAME=VALUE ({FAULT_HELP})")
+                raise UsageError(f"--fault {spec!r}: expected NAME=VALUE, NAME one of {', '.join(USAGE)}")
             if name == "loss":
                 out.append(f"faults.packet_loss_pct={_num(name, value)}")
             elif name == "corrupt":
@@ -286,7 +294,7 @@ def fault_overrides(items: list[str]) -> list[str]:
                 if len(p) == 2:
                     out.append(f"battery.sag_v_per_h={_num(name, p[1])}")
             else:
-                raise UsageError(f"--fault {name!r}: unknown fault ({FAULT_HELP})")
+                raise UsageError(f"--fault {name!r}: unknown fault; known are {', '.join(USAGE)}")
     return out
 
 

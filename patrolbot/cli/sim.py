@@ -38,6 +38,11 @@ def register(subparsers) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
                    help="override a scenario key (e.g. uncertainty.delta_mass_kg.value=3) or, with "
                         "a 'robot.' prefix, a robot parameter (e.g. robot.firmware.watchdog_ms=1000)")
+    p.add_argument("--fault", action="append", default=[], metavar="NAME=VALUE[,...]",
+                   help="inject a fault (docs/reliability.md): loss=PCT, corrupt=PCT, latency=MS, "
+                        "jitter=MS, fragment=[MIN..]MAX, drop=AT:FOR, crash=AT[:RESTART|never], "
+                        "stall=AT:FOR[:left|right|both], estop=AT[:RELEASE], battery=VOLTS[:SAG]; "
+                        "same as --set faults.KEY=VALUE (times in s, robot time)")
     p.add_argument("--seed", type=int, default=0, help="random seed (robot i uses SEED+i-1)")
     p.add_argument("--json", action="store_true", help="ready lines as JSON objects")
     from ..telemetry.zenoh_config import add_zenoh_arguments
@@ -79,7 +84,10 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.speed > 0 or args.speed != args.speed or args.speed == float("inf"):
         raise UsageError(f"--speed must be a positive number, got {args.speed}")
+    from sim_server.faults import fault_overrides
+
     sc_over, robot_over = split_overrides(args.overrides)
+    sc_over = fault_overrides(args.fault) + sc_over  # an explicit --set wins
     params = load_robot_params(args.robot_config, robot_over)
     scenario = load_scenario(args.scenario, sc_over, params.physical)
     server = EmulatorServer(

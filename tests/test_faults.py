@@ -1,0 +1,343 @@
+"""Fault injection (sim_server/faults.py) and what the driver, loop and emulator do under it.
+
+Real TCP on 127.0.0.1 throughout. Loss/corruption/fragmentation/latency run fig5 or a short
+drive; link drop and crash run in real time with a few seconds of wall time each.
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import time
+
+import pytest
+from minimal_client import MinimalClient
+
+from controller.metrics import versus_bar
+from controller.runner import run_tracking
+from patrolbot.errors import LinkError, UsageError
+from patrolbot.params import load_robot_params
+from patrolbot.protocol.commands import Cmd, decode_command
+from patrolbot.protocol.framing import PacketReader, encode_packet
+from patrolbot.robot import Robot
+from sim_server.faults import FaultLink, fault_overrides, split_packets
+from sim_server.scenario import Faults, load_scenario
+from sim_server.server import EmulatorServer
+
+PARAMS = load_robot_params("patrolbot")
+
+
+def _server(scenario: str = "nominal", overrides: list[str] | None = None, **kw) -> EmulatorServer:
+    return EmulatorServer(PARAMS, load_scenario(scenario, overrides), port=0, **kw).start()
+
+
+def _url(server: EmulatorServer) -> str:
+    return f"tcp://{server.endpoints[0]['tcp']}"
+
+
+# ---- the --fault syntax -----------------------------------------------------------------------
+
+def test_fault_syntax_maps_to_scenario_keys_and_every_one_loads():
+    items = ["loss=10", "corrupt=1", "latency=30,jitter=5", "fragment=2..7", "drop=12:3",
+             "crash=20:2", "stall=10:3:right", "estop=10:20", "battery=11.2:3"]
+    over = fault_overrides(items)
+    assert "faults.packet_loss_pct=10" in over and "faults.link_jitter_ms=5" in over
+    assert "faults.fragment_min_bytes=2" in over and "faults.fragment_bytes=7" in over
+    assert "faults.drop_at_s=12" in over and "faults.drop_for_s=3" in over
+    assert "estop.released_at_s=20" in over and "battery.sag_v_per_h=3" in over
+    sc = load_scenario("nominal", over)
+    f = sc.faults
+    assert (f.packet_loss_pct, f.corrupt_pct, f.link_latency_ms, f.link_jitter_ms) == (10, 1, 30, 5)
+    assert (f.fragment_min_bytes, f.fragment_bytes, f.drop_at_s, f.drop_for_s) == (2, 7, 12, 3)
+    assert (f.crash_at_s, f.restart_after_s, f.stall_at_s, f.stall_wheel) == (20, 2, 10, "right")
+    assert sc.estop.pressed_at_s == 10 and sc.battery.start_v == 11.2
+    assert load_scenario("nominal", fault_overrides(["crash=5:never"])).faults.restart_after_s is None
+
+
+@pytest.mark.parametrize("item, needle", [
+    ("loss", "NAME=VALUE"), ("loss=ten", "not a number"), ("drop=3", "drop=AT:FOR"),
+    ("fragment=7..2", "MIN is above MAX"), ("wobble=1", "unknown fault"), ("crash=1:2:3", "crash=AT"),
+])
+def test_fault_syntax_errors_are_one_line_usage_errors(item, needle):
+    with pytest.raises(UsageError, match=needle) as exc:
+        fault_overrides([item])
+    assert "\n" not in str(exc.value)
+
+
+# ---- the link itself, no sockets ----------------------------------------------------------------
+
+def _stream(n: int) -> bytes:
+    return b"".join(encode_packet(bytes([0x32, i & 0xFF]) + bytes(range(i % 40))) for i in range(n))
+
+
+def test_split_packets_keeps_junk_whole():
+    data = _stream(5)
+    assert b"".join(split_packets(data)) == data and len(split_packets(data)) == 5
+    assert split_packets(data + b"\x01\x02")[-1] == b"\x01\x02"
+
+
+def test_loss_and_corruption_are_accounted_for_by_the_client_reader():
+    link = FaultLink(Faults(packet_loss_pct=10.0, corrupt_pct=5.0), seed=3)
+    sent = [encode_packet(bytes([0x32, i & 0xFF]) + bytes(i % 40)) for i in range(3000)]
+    reader = PacketReader()
+    got = []
+    for i in range(0, len(sent), 7):  # the emulator writes a few packets per poll
+        got += reader.feed(link.outbound(b"".join(sent[i:i + 7]), 0.0))
+    st = link.stats
+    assert st.packets_out == 3000 and 200 < st.lost_packets < 400 and 80 < st.corrupted_packets < 230
+    # every byte that left is a packet, a counted drop or pending in the reader
+    assert reader.bytes_in == st.bytes_out == sum(map(len, sent)) - st.dropped_bytes_out
+    assert reader.bytes_in == sum(len(b) + 5 for b in got) + reader.dropped_bytes + reader.pending
+    assert len(got) == 3000 - st.lost_packets - st.corrupted_packets  # no corrupted packet gets through
+    originals = {p[3:-2] for p in sent}
+    assert all(b in originals for b in got) and reader.checksum_errors >= 1
+
+
+def test_latency_keeps_order_and_fragments_are_bounded():
+    link = FaultLink(Faults(link_latency_ms=30.0, link_jitter_ms=20.0, fragment_bytes=7,
+                            fragment_min_bytes=2), seed=1)
+    data = _stream(50)
+    for i, p in enumerate(split_packets(data)):
+        assert link.outbound(p, i * 0.001) == b""
+    out, now, sizes = b"", 0.0, []
+    while len(out) < len(data):
+        now = max(now, link.next_deadline() or now)
+        _, chunk = link.due(now)
+        if chunk:
+            sizes.append(len(chunk))
+            out += chunk
+        assert now < 5.0
+    assert out == data  # nothing reordered or lost
+    # chunks of 2..7 bytes; only the tail of a write may be shorter
+    assert max(sizes) <= 7 and sum(1 for n in sizes if n < 2) <= 50 and len(sizes) >= len(data) / 7
+    assert now >= 0.049 + 0.010  # the last packet left 49 ms in, delayed at least 30 - 20 ms
+
+
+# ---- fig5 under loss and corruption (lockstep, real sockets) -----------------------------------
+
+@pytest.mark.parametrize("scenario, counter", [("fault-loss", "lost_packets"),
+                                               ("fault-corrupt", "corrupted_packets")])
+def test_fig5_meets_the_paper_bar_under_10pct_loss_or_1pct_corruption(scenario, counter):
+    seen = {}
+
+    def on_connected(robot):
+        seen["link"] = robot._sim.server.endpoint(0).link
+        seen["robot"] = robot
+
+    res = run_tracking(f"sim://{scenario}", "fig5", on_connected=on_connected)
+    assert res.lockstep and not res.aborted, res.reason
+    assert all(versus_bar(res.metrics, 1.0).values()), res.metrics
+    st = seen["link"].stats
+    assert getattr(st, counter) >= (20 if counter == "lost_packets" else 2)
+    # every lost SIP is a cycle the loop did not see: it never used a state twice
+    assert 356 - st.lost_packets - st.corrupted_packets <= res.cycles <= 356
+    if counter == "corrupted_packets":
+        assert seen["robot"].health.checksum_errors + seen["robot"].health.dropped_bytes > 0
+
+
+def test_fragmented_and_delayed_link_loses_nothing():
+    server = _server("nominal", fault_overrides(["fragment=1..7", "latency=10,jitter=3"]))
+    try:
+        with Robot(_url(server), connect_timeout_s=5.0) as robot:
+            robot.vel(200)
+            states = [robot.next_state(timeout=1.0) for _ in range(15)]
+            h = robot.health
+        link = server.endpoint(0).link
+        assert link.stats.delayed_chunks > 15 * 8  # a SIP is ~40 bytes: at least 6 chunks each
+        assert h.checksum_errors == 0 and h.dropped_bytes == 0
+        seqs = [s.seq for s in states]
+        assert seqs == list(range(seqs[0], seqs[0] + 15))
+        assert states[-1].v > 0.1
+    finally:
+        server.stop()
+
+
+def test_link_latency_delays_the_sync_reply():
+    server = _server("nominal", ["faults.link_latency_ms=40"])
+    try:
+        host, _, port = server.endpoints[0]["tcp"].rpartition(":")
+        with socket.create_connection((host, int(port)), timeout=2) as s:
+            t0 = time.monotonic()
+            s.sendall(encode_packet(bytes([0])))
+            s.settimeout(2)
+            assert s.recv(64).startswith(b"\xfa\xfb")
+            assert 0.035 <= time.monotonic() - t0 < 0.5
+    finally:
+        server.stop()
+
+
+# ---- link drop --------------------------------------------------------------------------------
+
+def _rest_time(fw, t_from: float, timeout: float) -> float | None:
+    """Seconds after t_from when the plant is at rest (polled every 10 ms), None on timeout."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if abs(fw.plant.v) < 1e-3 and abs(fw.plant.w) < 1e-3:
+            return time.monotonic() - t_from
+        time.sleep(0.01)
+    return None
+
+
+def test_link_drop_the_emulator_watchdog_stops_the_motors_at_2s():
+    """A client that stays connected through the drop: only the firmware watchdog can stop it."""
+    server = _server("nominal", ["faults.drop_at_s=0.8", "faults.drop_for_s=3.5"])
+    try:
+        emu = server.robot(0)
+        with MinimalClient.endpoint(server.endpoints[0]) as c:
+            c.connect(enable=True)
+            c.send(Cmd.VEL, 300)
+            link = server.endpoint(0).link
+            deadline = time.monotonic() + 3
+            while not link.events and time.monotonic() < deadline:
+                c.send(Cmd.PULSE)
+                c.drain(0.05)
+            assert link.events and "drop" in link.events[0][1]
+            t_drop = link.events[0][0]
+            assert emu.firmware.plant.v > 0.2
+            while not emu.firmware.watchdog_expired and time.monotonic() < t_drop + 3.0:
+                c.send(Cmd.PULSE)  # swallowed by the dead link
+                time.sleep(0.01)
+            t_wd = time.monotonic() - t_drop
+            assert emu.firmware.watchdog_expired and 1.8 <= t_wd <= 2.25, t_wd
+            assert emu.stats.watchdog_expiries == 1
+            # it decelerates at the firmware's rates to rest within a second more
+            assert _rest_time(emu.firmware, t_drop, 1.5) is not None
+    finally:
+        server.stop()
+
+
+class Tap(FaultLink):
+    """A FaultLink that also records every command the client sent, swallowed or not."""
+
+    def __init__(self, *a, **kw) -> None:
+        super().__init__(*a, **kw)
+        self.reader = PacketReader()
+        self.sent: list[tuple[float, int, int | None]] = []
+
+    def inbound(self, data: bytes, now: float) -> bytes:
+        for body in self.reader.feed(data):
+            c = decode_command(body)
+            self.sent.append((now, c.cmd, c.value))
+        return super().inbound(data, now)
+
+
+def test_link_drop_loop_stops_within_300ms_never_drives_on_stale_data():
+    sc = load_scenario("nominal", ["faults.drop_at_s=2.5", "faults.drop_for_s=3"])
+    taps: list[Tap] = []
+
+    def factory(emu):
+        taps.append(Tap(sc.faults, emu))
+        return taps[-1]
+
+    server = EmulatorServer(PARAMS, sc, port=0, link_factory=factory).start()
+    try:
+        res = run_tracking(_url(server), "fig5", realtime=True, connect_timeout_s=5.0)
+        tap = taps[0]
+        t_drop = tap.events[0][0]
+        assert res.aborted and res.reason.startswith("stale"), res.reason
+        assert 22 <= res.cycles <= 27
+        after = [(t - t_drop, c, v) for t, c, v in tap.sent if t >= t_drop]
+        vel = [(dt, v) for dt, c, v in after if c == Cmd.VEL]
+        # the held command re-sent by the driver is the only motion after the drop, then zero
+        zero = next(dt for dt, v in vel if v == 0)
+        assert 0.2 <= zero <= 0.3 + 0.1, zero
+        assert all(v == 0 for dt, v in vel if dt > zero)
+        assert any(c == Cmd.ENABLE and v == 0 for dt, c, v in after)
+        # the driver closed its socket: the emulator stopped the motors as on CLOSE
+        assert _rest_time(server.robot(0).firmware, t_drop, 3.0) is not None
+        assert not server.robot(0).firmware.motors_enabled
+    finally:
+        server.stop()
+
+
+def test_link_drop_driver_reconnects_with_backoff_and_reports_it(caplog):
+    server = _server("nominal", ["faults.drop_at_s=0.5", "faults.drop_for_s=2.0"])
+    caplog.set_level(logging.INFO, logger="patrolbot.robot")
+    try:
+        robot = Robot(_url(server), auto_reconnect=True, reconnect_initial_s=0.2, reconnect_max_s=1.0,
+                      connect_timeout_s=5.0, lockstep=False)
+        robot.connect()
+        try:
+
+
+            t0 = time.monotonic()
+            with pytest.raises(LinkError, match="lost"):
+                while time.monotonic() - t0 < 3:
+                    robot.next_state(timeout=1.0)
+            t_lost = time.monotonic()
+            st = robot.next_state(timeout=8.0)  # back after the drop, through the backoff
+            assert not st.stale and robot.health.reconnects == 1 and robot.health.state == "connected"
+            assert time.monotonic() - t_lost >= 1.0  # not before the link came back
+        finally:
+            robot.close()
+        msgs = [r.getMessage() for r in caplog.records]
+        # TCP still connects during a silent link: the handshake itself retries until it is back
+        assert any("link lost" in m for m in msgs) and any("reconnected (1)" in m for m in msgs), msgs
+    finally:
+        server.stop()
+
+
+# ---- crash and restart ------------------------------------------------------------------------
+
+def test_crash_refuses_connections_then_restarts_on_the_same_port_in_power_on_state(caplog):
+    caplog.set_level(logging.INFO, logger="patrolbot.robot")
+    server = _server("nominal", ["faults.crash_at_s=1.2", "faults.restart_after_s=1.0"])
+    try:
+        port = int(server.endpoints[0]["tcp"].rpartition(":")[2])
+        robot = Robot(_url(server), auto_reconnect=True, reconnect_initial_s=0.1, reconnect_max_s=0.4,
+                      connect_timeout_s=5.0)
+        robot.connect()
+        try:
+            robot.vel(400)
+
+
+            xs = []
+            with pytest.raises(LinkError):
+                for _ in range(40):
+                    xs.append(robot.next_state(timeout=1.0).x)
+            assert max(xs) > 0.1  # it had driven off
+            with pytest.raises(OSError):  # down: connection refused
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            st = robot.next_state(timeout=8.0)
+            assert robot.health.reconnects == 1
+            assert st.robot_time < 1.0  # the robot's clock restarted (power-on)
+            fw = server.robot(0).firmware
+            assert max(abs(v) for v in fw.odometry) < 0.01  # power-on odometry
+        finally:
+            robot.close()
+        assert server.robot(0).stats.restarts == 1
+        fails = [r.getMessage() for r in caplog.records if "reconnect attempt" in r.getMessage()]
+        assert len(fails) >= 2 and "refused" in fails[0].lower(), fails  # backoff while it was down
+        times = [r.created for r in caplog.records if "reconnect attempt" in r.getMessage()]
+        gaps = [b - a for a, b in zip(times, times[1:])]
+        assert gaps[-1] >= gaps[0] - 0.02  # the delay doubles up to reconnect_max_s
+        assert server.endpoints[0]["tcp"].endswith(f":{port}")
+    finally:
+        server.stop()
+
+
+# ---- plant faults -----------------------------------------------------------------------------
+
+def test_wheel_stall_sets_the_stall_bit_and_pivots_on_the_blocked_wheel():
+    with Robot("sim://fault-stall", sim_overrides=["faults.stall_at_s=1.0", "faults.stall_for_s=2.0"],
+               connect_timeout_s=5.0) as robot:
+        robot.vel(300)
+        states = [robot.next_state(timeout=2.0) for _ in range(40)]
+    before = [s for s in states if s.robot_time < 0.9]
+    during = [s for s in states if 1.0 + 0.6 < s.robot_time < 3.0]
+    after = [s for s in states if s.robot_time > 3.5]
+    assert not any(s.stall_left or s.stall_right for s in before)
+    assert during and all(s.stall_left and not s.stall_right for s in during)
+    assert all(abs(s.v_left) < 0.02 for s in during) and all(s.v_right > 0.05 for s in during)
+    assert after and not any(s.stall_left for s in after)
+
+
+def test_low_battery_is_reported_in_the_sip():
+    with Robot("sim://fault-battery", connect_timeout_s=5.0) as robot:
+        st = robot.next_state(timeout=2.0)
+    assert 11.0 < st.battery_v < 11.5 and st.state_of_charge is not None and st.state_of_charge < 50
+
+
+def test_estop_fault_file_aborts_a_run_safely():
+    res = run_tracking("sim://fault-estop", "fig5")
+    assert res.aborted and "e-stop" in res.reason and 95 <= res.cycles <= 110
