@@ -158,6 +158,9 @@ class ClientSession:
         self.identity: tuple[str, str, str] | None = None
         self.config: Any | None = None
         self.lockstep = False
+        # Lockstep keep-alive runs on robot time (SIP cycles stepped), not host time, so that the
+        # bytes sent, and hence a run, do not depend on how fast the host answers.
+        self._vnow = 0.0
         self.attempts = 0
         self.misses = 0
         self.stale_closes = 0
@@ -276,7 +279,7 @@ class ClientSession:
             self._release(VEL2)
         if force or self._held.get(cmd) != value:
             self._cmd(cmd, value, now)
-            self._held_sent[cmd] = now
+            self._held_sent[cmd] = self._keepalive_clock(now)
         self._held[cmd] = value
 
     def release(self, *cmds: int) -> None:
@@ -287,8 +290,10 @@ class ClientSession:
         return dict(self._held)
 
     def step(self, now: float, n: int = 1) -> None:
-        """Lockstep: ask for n more SIP cycles."""
+        """Lockstep: ask for n more SIP cycles (held commands due in robot time go first)."""
+        self._keepalive(self._vnow)
         self._cmd(SIM_STEP, n, now)
+        self._vnow += n * self._cycle_s()
         if self.steps_outstanding <= 0:
             self._step_sent = now
             self._restep_at = now
@@ -300,9 +305,25 @@ class ClientSession:
         self.state = state
         self._deadline = deadline
 
+    def _keepalive_clock(self, now: float) -> float:
+        return self._vnow if self.lockstep else now
+
+    def _cycle_s(self) -> float:
+        cyc = getattr(self.config, "sip_cycle", 0) if self.config is not None else 0
+        return cyc / 1000.0 if cyc else 0.1
+
+    def _keepalive(self, t: float) -> None:
+        """Re-send held velocities at least every refresh_s; PULSE when nothing else went out."""
+        for cmd, value in self._held.items():
+            if t - self._held_sent.get(cmd, 0.0) >= self.t.refresh_s:
+                self._cmd(cmd, value, t)
+                self._held_sent[cmd] = t
+        if t - self._last_send >= self.t.refresh_s:
+            self._cmd(PULSE, None, t)
+
     def _cmd(self, cmd: int, arg: int | str | bytes | None, now: float) -> None:
         self._out += encode_command(cmd, arg)
-        self._last_send = now
+        self._last_send = self._keepalive_clock(now)
         self.commands_sent += 1
 
     def _release(self, *cmds: int) -> None:
@@ -393,6 +414,10 @@ class ClientSession:
             self._baud_done(now, ok=True)
         if st == "lockstep" and ptype == T_LOCKSTEP_ACK:
             self.lockstep = len(body) > 1 and body[1] == 1
+            if self.lockstep:
+                self._vnow = 0.0
+                self._last_send = 0.0
+                self._held_sent = dict.fromkeys(self._held_sent, 0.0)
             self._connected(now)
             return
         if is_sip(ptype):
@@ -484,13 +509,9 @@ class ClientSession:
                 self._cmd(SIM_STEP, 1, now)
                 self._restep_at = now
                 self.resteps += 1
-        elif self.last_sip is not None and now - self.last_sip > self.t.sip_timeout_s:
+            return  # keep-alive happens in step(), on robot time
+        if self.last_sip is not None and now - self.last_sip > self.t.sip_timeout_s:
             self.state = "lost"
             self._events.append(LinkLost(f"no SIP for {now - self.last_sip:.2f} s"))
             return
-        for cmd, value in self._held.items():
-            if now - self._held_sent.get(cmd, 0.0) >= self.t.refresh_s:
-                self._cmd(cmd, value, now)
-                self._held_sent[cmd] = now
-        if now - self._last_send >= self.t.refresh_s:
-            self._cmd(PULSE, None, now)
+        self._keepalive(now)
