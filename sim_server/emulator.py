@@ -12,6 +12,7 @@ power-on reset.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from dataclasses import dataclass, replace
 
@@ -243,10 +244,24 @@ class RobotEmulator:
 
     def _lockstep_request(self, wanted: bool, real_now: float) -> None:
         if wanted and self.allow_lockstep:
+            entering = not self.clock.lockstep
             self.clock.freeze(real_now)
+            if entering:
+                self._align_for_lockstep()
         else:
             self._leave_lockstep(real_now)
         self._send(LockstepAck(enabled=self.clock.lockstep, sim_time_ms=self._ms()).encode())
+
+    def _align_for_lockstep(self) -> None:
+        """Start lockstep on a SIP-cycle boundary at least one cycle away (so commands still in
+        the latency queue have landed) with fresh random streams: a lockstep run is then the same
+        whatever the real-time handshake before it took."""
+        t0 = self.clock.step(0.0)
+        cyc = self.sip_cycle_s
+        aligned = (math.floor(t0 / cyc + 1e-9) + 2) * cyc
+        self.clock.step(aligned - t0)
+        self._advance_to(aligned)
+        self.firmware.reseed("lockstep")
 
     def _leave_lockstep(self, real_now: float) -> None:
         if self.clock.lockstep:

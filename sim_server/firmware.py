@@ -98,6 +98,11 @@ class Firmware:
         p.acc_v, p.dec_v = self.trans_accel / 1000.0, self.trans_decel / 1000.0
         p.acc_w, p.dec_w = math.radians(self.rot_accel), math.radians(self.rot_decel)
 
+    def reseed(self, tag: str) -> None:
+        """Restart every random stream (latency jitter, slip noise) under the name `tag`."""
+        self._rng_latency = random.Random(f"{self.seed}-latency-{tag}")
+        self.plant.reseed(tag)
+
     def on_open(self, t: float) -> None:
         """OPEN: the servers start with the motors disabled (spec 2.1)."""
         self.advance(t)

@@ -147,6 +147,13 @@ class Plant:
                 or (self.target_v == 0.0 and self.target_w == 0.0
                     and self.trans_mode == TRANS_VEL and self.rot_mode == ROT_VEL))
 
+    def reseed(self, tag: str) -> None:
+        """Restart the slip-noise stream (named by `tag`) from now: lockstep runs then do not
+        depend on how much time passed before they started."""
+        self._rng_slip = random.Random(f"{self._seed}-slip-{tag}")
+        self._slip_next = self.t
+        self.slip_left = self.slip_right = 0.0
+
     def _stall_window(self) -> tuple[float, float, bool, bool] | None:
         """(start, end, left blocked, right blocked) of the scenario's wheel-stall fault, or None."""
         f = getattr(self.scenario, "faults", None)

@@ -1,0 +1,19 @@
+"""Lockstep runs are deterministic: the same scenario and seed give the same bytes and metrics,
+however long the real-time handshake before lockstep took and however fast the host answers."""
+
+import time
+
+import pytest
+
+from controller.runner import run_tracking
+
+
+@pytest.mark.parametrize("scenario", ["latency", "slip"])
+def test_same_run_twice_gives_identical_metrics(scenario):
+    first = run_tracking(f"sim://{scenario}", "circle", settle_s=1.0)
+    time.sleep(0.37)  # a different real-time phase before the next handshake
+    second = run_tracking(f"sim://{scenario}", "circle", settle_s=1.0)
+    assert not first.aborted and not second.aborted
+    assert first.cycles == second.cycles
+    assert first.metrics == second.metrics
+    assert first.truth_metrics == second.truth_metrics
