@@ -1,0 +1,313 @@
+"""Shared benchmark pieces: statistics, tables, helper processes (emulator, Zenoh hub, busy loop),
+and a real-time tracking run that records when each SIP arrived and each command left."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from patrolbot.errors import UnavailableError
+
+TS = 0.1  # the control period (s)
+START_TIMEOUT_S = 20.0
+
+
+# ---- statistics and tables ---------------------------------------------------------------------
+
+def percentile(values: list[float], q: float) -> float | None:
+    """Linear-interpolated q-th percentile (0..100); None for no values."""
+    if not values:
+        return None
+    s = sorted(values)
+    pos = (len(s) - 1) * q / 100.0
+    lo = math.floor(pos)
+    hi = min(lo + 1, len(s) - 1)
+    return s[lo] + (s[hi] - s[lo]) * (pos - lo)
+
+
+def rnd(v: float | None, digits: int = 3) -> float | None:
+    return None if v is None else round(float(v), digits)
+
+
+def fmt(v: Any, spec: str = "{:.3f}") -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool) or isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return spec.format(v)
+    return str(v)
+
+
+def md_table(headers: list[str], rows: list[list[Any]], spec: str = "{:.3f}") -> str:
+    """A markdown table (pastes into docs/benchmarks.md as it is)."""
+    cells = [[fmt(c, spec) for c in r] for r in rows]
+    widths = [max(len(h), *(len(r[i]) for r in cells)) if cells else len(h) for i, h in enumerate(headers)]
+    line = "| " + " | ".join(h.ljust(w) for h, w in zip(headers, widths)) + " |"
+    sep = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
+    body = ["| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |" for r in cells]
+    return "\n".join([line, sep, *body])
+
+
+# ---- helper processes ----------------------------------------------------------------------------
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _python() -> list[str]:
+    return [sys.executable]
+
+
+def _stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 5.0) -> None:
+    if proc.poll() is not None:
+        return
+    try:
+        proc.send_signal(sig)
+        proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout)
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """utime + stime of a process from /proc (Linux), in seconds."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+class Emulator:
+    """`patrolbot sim` as a separate process on 127.0.0.1 (ephemeral ports); `urls` after start."""
+
+    def __init__(self, robots: int = 1, lockstep: bool = False, scenario: str = "nominal") -> None:
+        self.robots, self.lockstep, self.scenario = robots, lockstep, scenario
+        self.proc: subprocess.Popen | None = None
+        self.urls: list[str] = []
+
+    def __enter__(self) -> Emulator:
+        cmd = [*_python(), "-m", "patrolbot", "sim", "--port", "0", "--robots", str(self.robots),
+               "--json", "--scenario", self.scenario]
+        if self.lockstep:
+            cmd.append("--lockstep")
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        deadline = time.monotonic() + START_TIMEOUT_S
+        lines: list[str] = []
+        reader = threading.Thread(target=lambda: lines.extend(
+            self.proc.stdout.readline() for _ in range(self.robots)), daemon=True)  # type: ignore[union-attr]
+        reader.start()
+        reader.join(max(0.0, deadline - time.monotonic()))
+        good = [json.loads(ln) for ln in lines if ln.strip()]
+        if len(good) < self.robots:
+            self.__exit__()
+            raise UnavailableError(f"the emulator did not report {self.robots} endpoint(s) in time")
+        self.urls = [f"tcp://{ep['tcp']}" for ep in good]
+        return self
+
+    def cpu_s(self) -> float | None:
+        return cpu_seconds(self.proc.pid) if self.proc is not None else None
+
+    def __exit__(self, *exc: object) -> None:
+        if self.proc is not None:
+            _stop(self.proc)
+            if self.proc.stdout is not None:
+                self.proc.stdout.close()
+
+
+class Hub:
+    """A Zenoh peer in another process listening on 127.0.0.1 and counting `patrolbot/**` samples.
+
+    It stands for the dashboard/recorder a deployment would have; the benchmarks connect to it.
+    """
+
+    def __init__(self) -> None:
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.proc: subprocess.Popen | None = None
+
+    def __enter__(self) -> Hub:
+        self.proc = subprocess.Popen([*_python(), "-m", "patrolbot.bench.hub", self.endpoint],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.DEVNULL, text=True)
+        if self._ask("ready") is None:
+            self.__exit__()
+            raise UnavailableError("the Zenoh hub process did not start")
+        return self
+
+    def _ask(self, what: str) -> str | None:
+        assert self.proc is not None and self.proc.stdin is not None and self.proc.stdout is not None
+        try:
+            self.proc.stdin.write(what + "\n")
+            self.proc.stdin.flush()
+        except OSError:
+            return None
+        out: list[str] = []
+        t = threading.Thread(target=lambda: out.append(self.proc.stdout.readline()), daemon=True)  # type: ignore[union-attr]
+        t.start()
+        t.join(START_TIMEOUT_S)
+        return out[0].strip() if out and out[0] else None
+
+    def count(self) -> int | None:
+        """Samples received so far."""
+        ans = self._ask("count")
+        return int(ans) if ans and ans.isdigit() else None
+
+    def session(self) -> Any:
+        """A Zenoh session in this process connected to the hub (loopback only, no scouting)."""
+        from patrolbot.telemetry.zenoh_config import zenoh_config
+        from patrolbot.telemetry.zenoh_sink import open_session
+
+        return open_session(zenoh_config(connect=[self.endpoint]))
+
+    def __exit__(self, *exc: object) -> None:
+        if self.proc is not None:
+            try:
+                if self.proc.stdin is not None:
+                    self.proc.stdin.close()
+            except OSError:
+                pass
+            try:
+                self.proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                _stop(self.proc, signal.SIGKILL)
+            if self.proc.stdout is not None:
+                self.proc.stdout.close()
+
+
+class BusyLoad:
+    """`n` pure-Python busy-loop processes (the 'loaded' condition); stopped on exit."""
+
+    def __init__(self, n: int = 1) -> None:
+        self.n = n
+        self.procs: list[subprocess.Popen] = []
+
+    def __enter__(self) -> BusyLoad:
+        for _ in range(self.n):
+            self.procs.append(subprocess.Popen([*_python(), "-c", "while True: pass"]))
+        time.sleep(0.2)  # let them reach the loop
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for p in self.procs:
+            _stop(p, signal.SIGKILL)
+
+
+# ---- a timed tracking run ------------------------------------------------------------------------
+
+@dataclass
+class CycleLog:
+    """Per cycle: SIP arrival and command sent (host monotonic s), process and thread CPU time (s)."""
+
+    sip_t: list[float] = field(default_factory=list)
+    cmd_t: list[float] = field(default_factory=list)
+    proc_cpu: list[float] = field(default_factory=list)
+    thread_cpu: list[float] = field(default_factory=list)
+    result: Any = None
+    connect_s: float = 0.0
+    close_s: float = 0.0
+
+    def periods_ms(self) -> list[float]:
+        return [(b - a) * 1000.0 for a, b in zip(self.cmd_t, self.cmd_t[1:])]
+
+    def sip_periods_ms(self) -> list[float]:
+        return [(b - a) * 1000.0 for a, b in zip(self.sip_t, self.sip_t[1:])]
+
+    def sip_to_command_ms(self) -> list[float]:
+        return [(c - s) * 1000.0 for s, c in zip(self.sip_t, self.cmd_t)]
+
+    def overruns(self, ts: float = TS) -> int:
+        """Cycles whose command left more than one period after their SIP arrived."""
+        return sum(1 for v in self.sip_to_command_ms() if v > ts * 1000.0)
+
+    def missed(self, ts: float = TS) -> int:
+        """Deadlines missed: SIP periods without a command (skipped/lost SIPs) plus overruns."""
+        r = self.result
+        lost = (r.missed + r.skipped) if r is not None else 0
+        aborted = 1 if r is not None and r.aborted else 0
+        return lost + self.overruns(ts) + aborted
+
+    def timing(self, ts: float = TS) -> dict[str, Any]:
+        """The loop benchmark's keys for this run (milliseconds)."""
+        dev = [abs(p - ts * 1000.0) for p in self.periods_ms()]
+        lat = self.sip_to_command_ms()
+        sip_dev = [abs(p - ts * 1000.0) for p in self.sip_periods_ms()]
+        r = self.result
+        return {
+            "cycles": len(self.cmd_t),
+            "period_p50_dev_ms": rnd(percentile(dev, 50)), "period_p99_dev_ms": rnd(percentile(dev, 99)),
+            "period_max_dev_ms": rnd(max(dev, default=None)), "missed": self.missed(ts),
+            "sip_to_command_p50_ms": rnd(percentile(lat, 50)),
+            "sip_to_command_p99_ms": rnd(percentile(lat, 99)),
+            "sip_to_command_max_ms": rnd(max(lat, default=None)),
+            "sip_period_p99_dev_ms": rnd(percentile(sip_dev, 99)),
+            "late": r.late if r is not None else None, "aborted": bool(r.aborted) if r is not None else None,
+        }
+
+
+def long_circle(duration_s: float, settle_s: float = 1.0) -> Any:
+    """A circle (R 1.5 m, 0.4 m/s) lasting about `duration_s` including `settle_s` (for timed runs)."""
+    from controller.trajectory import TrajLimits, circle
+
+    ramp = min(3.0, max(0.3, duration_s / 4))
+    lap_s = 2 * math.pi * 1.5 / 0.4
+    laps = max(0.02, (duration_s - settle_s - ramp) / lap_s)
+    lim = TrajLimits(v_max=0.4, a_max=0.25, j_max=0.5, a_lat_max=0.3, w_max=0.8)
+    return circle(1.5, 0.4, laps=laps, ramp_time=ramp, limits=lim, name="bench-circle",
+                  label=f"circle R 1.5 m, 0.4 m/s, {duration_s:g} s")
+
+
+def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: float = 1.0,
+              session: Any = None, mcap_path: str | None = None, controller: str = "smc",
+              stale_s: float = 0.3) -> CycleLog:
+    """One tracking run on `url` recording per-cycle times; telemetry on when session/mcap_path given."""
+    from controller.runner import run_tracking
+    from patrolbot.robot import Robot
+
+    log = CycleLog()
+    rob = Robot(url, lockstep=lockstep, link_timeout_s=0.5, connect_timeout_s=15.0)
+    t0 = time.perf_counter()
+    rob.connect()
+    log.connect_s = time.perf_counter() - t0
+    send = rob.vel_rotvel
+
+    def timed_vel(mm_s: float, deg_s: float) -> bool:
+        ok = send(mm_s, deg_s)
+        log.cmd_t.append(time.monotonic())
+        return ok
+
+    rob.vel_rotvel = timed_vel  # type: ignore[method-assign]
+
+    def on_cycle(k: int, st: Any, out: Any) -> None:
+        log.sip_t.append(st.t)
+        log.proc_cpu.append(time.process_time())
+        log.thread_cpu.append(time.thread_time())
+
+    sinks = None
+    if session is not None:
+        from patrolbot.telemetry.zenoh_sink import ZenohSink
+
+        def sinks(robot_id: str) -> list[Any]:
+            return [ZenohSink(None, robot_id, "bench", session=session)]
+
+    try:
+        log.result = run_tracking(rob, reference, controller=controller, settle_s=settle_s,
+                                  realtime=not lockstep, log_path=mcap_path, sinks=sinks,
+                                  on_cycle=on_cycle, stale_s=stale_s)
+    finally:
+        t1 = time.perf_counter()
+        rob.close()
+        log.close_s = time.perf_counter() - t1
+    return log

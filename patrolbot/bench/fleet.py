@@ -1,0 +1,94 @@
+"""`fleet`: N emulated robots and N controllers, all publishing to one Zenoh network, real time.
+
+One `patrolbot sim --robots N` process; N controllers (one thread each, with its own driver I/O
+thread) in this process, sharing one Zenoh session connected to a hub process that subscribes to
+`patrolbot/**`. A robot misses a deadline when a SIP period passes without its command (lost or
+stale SIP, or a command later than 100 ms after its SIP).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from typing import Any
+
+from .common import Emulator, Hub, long_circle, md_table, timed_run
+
+SIZES = (1, 5, 10, 20, 30, 40, 50)
+QUICK_SIZES = (1, 3)
+DEFAULT_S = 20.0
+QUICK_S = 2.0
+
+
+def _step(n: int, dur: float, hub: Hub, session: Any) -> dict[str, Any]:
+    ref = long_circle(dur)
+    with Emulator(robots=n) as emu:
+        logs: list[Any] = [None] * n
+        errors: list[str] = []
+
+        def drive(i: int) -> None:
+            try:
+                logs[i] = timed_run(emu.urls[i], ref, session=session)
+            except Exception as exc:  # one robot failing to connect is a result, not a crash
+                errors.append(f"robot {i + 1}: {exc}")
+
+        before = hub.count() or 0
+        cpu0, ecpu0, t0 = time.process_time(), emu.cpu_s(), time.monotonic()
+        threads = [threading.Thread(target=drive, args=(i,), daemon=True) for i in range(n)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(dur + 60.0)
+        wall = time.monotonic() - t0
+        cpu1, ecpu1 = time.process_time(), emu.cpu_s()
+    time.sleep(0.3)  # the hub's last samples
+    received = (hub.count() or 0) - before
+    done = [lg for lg in logs if lg is not None and lg.result is not None]
+    timings = [lg.timing() for lg in done]
+    missed = sum(t["missed"] for t in timings) + (n - len(done))
+    return {
+        "robots": n, "missed": missed,
+        "robots_missing": sum(1 for t in timings if t["missed"]) + n - len(done),
+        "late": sum(t["late"] or 0 for t in timings),
+        "period_p99_dev_ms_worst": max((t["period_p99_dev_ms"] or 0 for t in timings), default=None),
+        "sip_to_command_p99_ms_worst": max((t["sip_to_command_p99_ms"] or 0 for t in timings), default=None),
+        "cycles": sum(t["cycles"] for t in timings),
+        "controller_cpu_share": round((cpu1 - cpu0) / wall, 3),
+        "emulator_cpu_share": None if ecpu0 is None or ecpu1 is None else round((ecpu1 - ecpu0) / wall, 3),
+        "hub_received": received, "errors": errors[:3],
+    }
+
+
+def run(quick: bool = False, duration: float | None = None, sizes: list[int] | None = None,
+        **_: Any) -> dict[str, Any]:
+    dur = duration or (QUICK_S if quick else DEFAULT_S)
+    plan = list(sizes or (QUICK_SIZES if quick else SIZES))
+    rows: list[dict[str, Any]] = []
+    best = 0
+    failures = 0
+    with Hub() as hub:
+        session = hub.session()
+        try:
+            for n in plan:
+                row = _step(n, dur, hub, session)
+                rows.append(row)
+                if row["missed"] == 0 and failures == 0:
+                    best = n
+                elif row["missed"]:
+                    failures += 1
+                    if failures >= 2:  # confirmed past the limit: larger fleets only take longer
+                        break
+        finally:
+            session.close()
+    return {"max_robots_no_miss": best, "duration_s": dur, "cores": os.cpu_count(), "per_n": rows}
+
+
+def table(res: dict[str, Any]) -> str:
+    hdr = ["N", "missed", "robots missing", "late", "period p99 dev ms (worst)",
+           "SIP->cmd p99 ms (worst)", "controller CPU (cores)", "emulator CPU (cores)", "hub samples"]
+    rows = [[r["robots"], r["missed"], r["robots_missing"], r["late"], r["period_p99_dev_ms_worst"],
+             r["sip_to_command_p99_ms_worst"], r["controller_cpu_share"], r["emulator_cpu_share"],
+             r["hub_received"]] for r in res["per_n"]]
+    return (md_table(hdr, rows, "{:.3f}") + f"\n\nmax_robots_no_miss = {res['max_robots_no_miss']} "
+            f"({res['duration_s']:g} s real time per N, {res['cores']} cores; target >= 20)")

@@ -1,0 +1,90 @@
+"""`patrolbot bench NAME|all [--json] [--quick]`: the benchmarks of docs/benchmarks.md."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import time
+from typing import Any
+
+from ..errors import UsageError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from ..bench import NAMES
+
+    p = subparsers.add_parser(
+        "bench", help="benchmarks: loop timing, lockstep speed, cycle cost, codec, tracking suite, fleet",
+        description="Run one benchmark (or all) on this machine and print its table (markdown) with "
+                    "the machine it ran on. Figures are measured side by side in one run; nothing "
+                    "passes or fails. See docs/benchmarks.md.",
+        epilog="benchmarks:\n"
+               "  codec     SIP decode / command encode / framing throughput\n"
+               "  cycle     CPU time per control cycle of the controller process (real time)\n"
+               "  lockstep  fig5 through the full stack in lockstep, telemetry on: speedup\n"
+               "  loop      real-time period jitter, missed deadlines, SIP->command; idle vs loaded\n"
+               "  tracking  controller-notes section 5 suite beside the paper's Table II\n"
+               "  fleet     N robots + N controllers on one Zenoh network: max_robots_no_miss\n"
+               "examples:\n  patrolbot bench lockstep\n  patrolbot bench loop --duration 30 --json\n"
+               "  patrolbot bench all --quick",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("name", choices=[*NAMES, "all"], metavar="NAME", help=f"{' | '.join(NAMES)} | all")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
+    p.add_argument("--quick", action="store_true", help="short runs (seconds each; the smoke test uses it)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="real-time seconds per run for loop (default 120), cycle (30), fleet (20 per N)")
+    p.add_argument("--sizes", metavar="N,N,...", help="fleet sizes to try (default 1,5,10,20,30,40,50)")
+    p.add_argument("--repeats", type=int, metavar="K",
+                   help="lockstep: runs per condition (median; default 3)")
+    p.set_defaults(func=run)
+
+
+def _options(args: argparse.Namespace) -> dict[str, Any]:
+    opts: dict[str, Any] = {}
+    if args.duration is not None:
+        if not (math.isfinite(args.duration) and 0 < args.duration <= 3600):
+            raise UsageError(f"--duration must be in (0, 3600] s, got {args.duration}")
+        opts["duration"] = args.duration
+    if args.sizes is not None:
+        try:
+            sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
+        except ValueError:
+            raise UsageError(f"--sizes {args.sizes!r}: expected comma-separated robot counts") from None
+        if not sizes or any(not 1 <= n <= 64 for n in sizes):
+            raise UsageError(f"--sizes {args.sizes!r}: each size must be 1..64")
+        opts["sizes"] = sizes
+    if args.repeats is not None:
+        if not 1 <= args.repeats <= 50:
+            raise UsageError(f"--repeats must be 1..50, got {args.repeats}")
+        opts["repeats"] = args.repeats
+    return opts
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..bench import NAMES
+    from ..bench.machine import load_average, machine, machine_line
+
+    opts = _options(args)
+    names = list(NAMES) if args.name == "all" else [args.name]
+    results: dict[str, Any] = {}
+    m = machine()
+    if not args.json:
+        print(machine_line(m), flush=True)
+    for name in names:
+        mod = importlib.import_module(f"patrolbot.bench.{name}")
+        t0 = time.monotonic()
+        res = mod.run(quick=args.quick, **opts)
+        res["bench_wall_s"] = round(time.monotonic() - t0, 2)
+        results[name] = res
+        if not args.json:
+            print(f"\n## {name}{' (--quick)' if args.quick else ''}\n\n{mod.table(res)}", flush=True)
+    if args.json:
+        m["load_average_end"] = load_average()
+        if args.name == "all":
+            out: dict[str, Any] = {"machine": m, "quick": args.quick, "benchmarks": results}
+        else:
+            out = {"benchmark": args.name, "machine": m, "quick": args.quick, **results[args.name]}
+        print(json.dumps(out, separators=(",", ":")))
+    return 0

@@ -1,0 +1,92 @@
+"""Smoke test: every `patrolbot bench NAME --quick --json` runs and reports its keys with sane values."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from patrolbot.cli import main
+
+MACHINE_KEYS = {"cpu", "cores", "python", "os", "packages", "load_average"}
+
+
+def _bench(capsys, *argv: str) -> dict:
+    capsys.readouterr()
+    assert main(["bench", *argv]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    res = json.loads(out[-1])
+    assert MACHINE_KEYS <= set(res["machine"]), res["machine"]
+    assert res["machine"]["cores"] >= 1 and "eclipse-zenoh" in res["machine"]["packages"]
+    return res
+
+
+def test_codec(capsys):
+    r = _bench(capsys, "codec", "--quick", "--json")
+    assert r["sip_decode_per_s"] > 1000 and r["command_encode_per_s"] > 1000
+    assert r["framing_bytes_per_s"] > r["framing_packets_per_s"] * 50
+
+
+def test_lockstep(capsys):
+    r = _bench(capsys, "lockstep", "--quick", "--json")
+    assert 30.0 <= r["robot_s"] <= 40.0  # fig5 (~30.5 s) + 5 s of settling, in robot time
+    assert r["wall_s"] > 0 and r["speedup"] == pytest.approx(r["robot_s"] / r["wall_s"], rel=0.02)
+    conds = r["conditions"]
+    assert set(conds) == {"bare", "mcap", "zenoh", "zenoh+mcap"}
+    assert not any(c["aborted"] for c in conds.values())
+    assert conds["zenoh+mcap"]["hub_received_per_run"] > 10 * conds["zenoh+mcap"]["cycles"] * 0.9
+    assert conds["bare"]["hub_received_per_run"] is None
+    assert r["speedup"] > 5  # lockstep is not paced by a clock at all
+
+
+def test_loop(capsys):
+    r = _bench(capsys, "loop", "--quick", "--json", "--duration", "2")
+    for cond in ("idle", "loaded"):
+        c = r[cond]
+        for key in ("period_p50_dev_ms", "period_p99_dev_ms", "period_max_dev_ms", "missed",
+                    "sip_to_command_p50_ms", "sip_to_command_p99_ms"):
+            assert c[key] is not None and c[key] >= 0, (cond, key)
+        assert 15 <= c["cycles"] <= 25  # 2 s at 10 Hz, paced by the emulator's real-time clock
+        assert c["period_p50_dev_ms"] <= c["period_p99_dev_ms"] <= c["period_max_dev_ms"]
+        assert c["period_p99_dev_ms"] < 50 and not c["aborted"]
+
+
+def test_cycle(capsys):
+    r = _bench(capsys, "cycle", "--quick", "--json", "--duration", "2")
+    assert 0 < r["cpu_ms_p50"] <= r["cpu_ms_p99"] < 100
+    assert r["budget_share"] == pytest.approx(r["cpu_ms_mean"] / 100, abs=1e-3)
+    assert 0 < r["main_thread_ms_p50"] <= r["cpu_ms_p50"] + 0.5
+    assert r["cycles"] >= 15
+
+
+def test_tracking(capsys):
+    r = _bench(capsys, "tracking", "--quick", "--json")
+    runs = {(x["condition"], x["controller"]): x for x in r["runs"]}
+    assert len(runs) == 6 and r["paper_table2"]["max_xe_m"] == 0.034
+    smc = runs[("nominal", "smc")]
+    assert smc["within_paper_bar"] and smc["truth_metrics"] is not None
+    assert runs[("init (0.3, 0.3, 0)", "smc")]["metrics"]["convergence_s"] < 10
+    assert runs[("nominal", "smc-paper")]["metrics"]["max_xe_m"] > 0.5  # the literal law diverges
+
+
+def test_fleet(capsys):
+    r = _bench(capsys, "fleet", "--quick", "--json", "--sizes", "1,2", "--duration", "1.5")
+    assert [row["robots"] for row in r["per_n"]] == [1, 2]
+    for row in r["per_n"]:
+        assert row["cycles"] >= row["robots"] * 10 and not row["errors"]
+        assert row["hub_received"] > row["cycles"] * 5  # every controller's telemetry reached the hub
+    assert r["max_robots_no_miss"] in (0, 1, 2)
+
+
+def test_tables_without_json(capsys):
+    assert main(["bench", "codec", "--quick"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("machine: ") and "| SIP decode" in out
+
+
+def test_bad_options_are_one_line_errors(capsys):
+    assert main(["bench", "loop", "--duration", "0"]) == 2
+    assert main(["bench", "fleet", "--sizes", "1,x"]) == 2
+    assert main(["bench", "fleet", "--sizes", "100"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and all(e.startswith("patrolbot bench: error: ") for e in err)
