@@ -32,6 +32,9 @@ from .transport import RobotAddress, Transport, open_transport, parse_robot
 log = logging.getLogger("patrolbot.robot")
 
 POLL_S = 0.01  # I/O loop granularity: session timers are 10 ms apart at worst
+# Connected with nothing pending, the session only has its keep-alive (0.5 s) and SIP timeout
+# (0.5 s) timers, and SIPs wake the loop anyway: a finer tick only burns CPU (patrolbot bench cycle).
+IDLE_POLL_S = 0.05
 EXTRAS_WAIT_S = 0.03  # how long a SIP waits for its ENCODER/SIMSTAT companions
 MOVE_LIMIT_MM = 5000  # ARIA advises keeping MOVE within (-5000, 5000] (spec 6.5)
 
@@ -547,7 +550,10 @@ class Robot:
                         self._lost(f"cannot wait on the link ({exc})")
                         continue
                     registered = tr
-                ready = sel.select(POLL_S)
+                sess0 = self._session
+                idle = (self._pending is None and sess0 is not None and sess0.state == "connected"
+                        and self._link_state == "connected")
+                ready = sel.select(IDLE_POLL_S if idle else POLL_S)
                 with self._cond:
                     if self._transport is not tr or self._session is None:
                         continue
