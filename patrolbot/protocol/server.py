@@ -203,7 +203,10 @@ class ServerSession:
         ):
             return False
         idle = now - self.last_packet_at
-        if idle >= self.watchdog_s:
+        # Compare with the deadline exactly as a caller computes it (last + watchdog_s): `idle`
+        # can round below watchdog_s at that very instant, and a caller woken at the deadline
+        # would otherwise ask again forever.
+        if now >= self.last_packet_at + self.watchdog_s:
             self.watchdog_expired = True
             self._events.append(WatchdogExpired(idle))
             return True
