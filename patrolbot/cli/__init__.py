@@ -49,8 +49,15 @@ def _on_sigterm(signum, frame):  # noqa: ARG001
     raise Terminated()
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line, like every other error (no usage block)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="patrolbot",
         description="PatrolBot driver service: ARCOS driver, sliding-mode controller, emulator, telemetry.",
         epilog=EPILOG,
