@@ -27,6 +27,7 @@ RECV_SIZE = 65536
 # stray FA FB FF on a quiet line cannot hold back the next good packet.
 INTER_BYTE_TIMEOUT_S = 0.1
 MAX_SELECT_S = 0.05
+EPOLL_RES_S = 0.001  # the selector's timeout resolution
 # Bytes we keep for a client that does not read: beyond this, the oldest are discarded (a
 # serial line would have sent them into the void; the client resynchronises on FA FB).
 MAX_OUT_TCP = 256 * 1024
@@ -439,6 +440,13 @@ class RobotThread(threading.Thread):
                 for dl in (emu.next_deadline(now), ep.link.next_deadline()):
                     if dl is not None:
                         timeout = min(timeout, max(0.0, dl - now))
+                # epoll rounds its timeout up to whole milliseconds, which made every SIP leave
+                # 0-1 ms late (patrolbot bench loop): wake up to 1 ms early, then sleep the rest.
+                if 0.0 < timeout < EPOLL_RES_S:
+                    time.sleep(timeout)
+                    timeout = 0.0
+                elif timeout < MAX_SELECT_S:
+                    timeout -= EPOLL_RES_S
                 for key, mask in sel.select(timeout):
                     if key.data == "wake":
                         try:
