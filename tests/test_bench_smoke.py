@@ -57,6 +57,10 @@ def test_cycle(capsys):
     assert r["budget_share"] == pytest.approx(r["cpu_ms_mean"] / 100, abs=1e-3)
     assert 0 < r["main_thread_ms_p50"] <= r["cpu_ms_p50"] + 0.5
     assert r["cycles"] >= 15
+    conds = r["conditions"]
+    assert set(conds) == {"zenoh+mcap", "zenoh", "none"}
+    assert conds["zenoh+mcap"]["cpu_ms_p50"] == r["cpu_ms_p50"]
+    assert conds["none"]["cpu_ms_mean"] < conds["zenoh+mcap"]["cpu_ms_mean"]  # telemetry costs something
 
 
 def test_tracking(capsys):
@@ -75,6 +79,7 @@ def test_fleet(capsys):
     for row in r["per_n"]:
         assert row["cycles"] >= row["robots"] * 10 and not row["errors"]
         assert row["hub_received"] > row["cycles"] * 5  # every controller's telemetry reached the hub
+        assert 0 <= row["missed"] <= row["missed_with_startup"]
     assert r["max_robots_no_miss"] in (0, 1, 2)
 
 

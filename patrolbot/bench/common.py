@@ -215,6 +215,7 @@ class CycleLog:
     cmd_t: list[float] = field(default_factory=list)
     proc_cpu: list[float] = field(default_factory=list)
     thread_cpu: list[float] = field(default_factory=list)
+    robot_t: list[float] = field(default_factory=list)  # the SIP's robot time (UCTIME), s
     result: Any = None
     connect_s: float = 0.0
     close_s: float = 0.0
@@ -228,27 +229,31 @@ class CycleLog:
     def sip_to_command_ms(self) -> list[float]:
         return [(c - s) * 1000.0 for s, c in zip(self.sip_t, self.cmd_t)]
 
-    def overruns(self, ts: float = TS) -> int:
-        """Cycles whose command left more than one period after their SIP arrived."""
-        return sum(1 for v in self.sip_to_command_ms() if v > ts * 1000.0)
+    def overruns(self, ts: float = TS, first: int = 0) -> int:
+        """Cycles (from index `first`) whose command left more than one period after their SIP."""
+        return sum(1 for v in self.sip_to_command_ms()[first:] if v > ts * 1000.0)
 
-    def missed(self, ts: float = TS) -> int:
-        """Deadlines missed: SIP periods without a command (skipped/lost SIPs) plus overruns."""
+    def gaps(self, ts: float = TS, first: int = 0) -> int:
+        """SIP periods without a cycle (lost or stale-skipped SIPs), from cycle index `first` on."""
+        rt = self.robot_t
+        return sum(max(0, int(round((b - a) / ts)) - 1) for a, b in zip(rt[first:], rt[first + 1:]))
+
+    def missed(self, ts: float = TS, first: int = 0) -> int:
+        """Deadlines missed from cycle `first` on: periods without a command plus overruns (+1 if aborted)."""
         r = self.result
-        lost = (r.missed + r.skipped) if r is not None else 0
         aborted = 1 if r is not None and r.aborted else 0
-        return lost + self.overruns(ts) + aborted
+        return self.gaps(ts, first) + self.overruns(ts, first) + aborted
 
-    def timing(self, ts: float = TS) -> dict[str, Any]:
-        """The loop benchmark's keys for this run (milliseconds)."""
-        dev = [abs(p - ts * 1000.0) for p in self.periods_ms()]
-        lat = self.sip_to_command_ms()
-        sip_dev = [abs(p - ts * 1000.0) for p in self.sip_periods_ms()]
+    def timing(self, ts: float = TS, first: int = 0) -> dict[str, Any]:
+        """The loop benchmark's keys for this run (milliseconds), from cycle index `first` on."""
+        dev = [abs(p - ts * 1000.0) for p in self.periods_ms()[first:]]
+        lat = self.sip_to_command_ms()[first:]
+        sip_dev = [abs(p - ts * 1000.0) for p in self.sip_periods_ms()[first:]]
         r = self.result
         return {
             "cycles": len(self.cmd_t),
             "period_p50_dev_ms": rnd(percentile(dev, 50)), "period_p99_dev_ms": rnd(percentile(dev, 99)),
-            "period_max_dev_ms": rnd(max(dev, default=None)), "missed": self.missed(ts),
+            "period_max_dev_ms": rnd(max(dev, default=None)), "missed": self.missed(ts, first),
             "sip_to_command_p50_ms": rnd(percentile(lat, 50)),
             "sip_to_command_p99_ms": rnd(percentile(lat, 99)),
             "sip_to_command_max_ms": rnd(max(lat, default=None)),
@@ -271,8 +276,11 @@ def long_circle(duration_s: float, settle_s: float = 1.0) -> Any:
 
 def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: float = 1.0,
               session: Any = None, mcap_path: str | None = None, controller: str = "smc",
-              stale_s: float = 0.3) -> CycleLog:
-    """One tracking run on `url` recording per-cycle times; telemetry on when session/mcap_path given."""
+              stale_s: float = 0.3, on_connected: Any = None) -> CycleLog:
+    """One tracking run on `url` recording per-cycle times; telemetry on when session/mcap_path given.
+
+    on_connected(robot) runs after all set-up, just before the loop (fleet: a start barrier).
+    """
     from controller.runner import run_tracking
     from patrolbot.robot import Robot
 
@@ -292,6 +300,7 @@ def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: flo
 
     def on_cycle(k: int, st: Any, out: Any) -> None:
         log.sip_t.append(st.t)
+        log.robot_t.append(st.robot_time)
         log.proc_cpu.append(time.process_time())
         log.thread_cpu.append(time.thread_time())
 
@@ -305,7 +314,7 @@ def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: flo
     try:
         log.result = run_tracking(rob, reference, controller=controller, settle_s=settle_s,
                                   realtime=not lockstep, log_path=mcap_path, sinks=sinks,
-                                  on_cycle=on_cycle, stale_s=stale_s)
+                                  on_cycle=on_cycle, stale_s=stale_s, on_connected=on_connected)
     finally:
         t1 = time.perf_counter()
         rob.close()

@@ -3,7 +3,10 @@
 One `patrolbot sim --robots N` process; N controllers (one thread each, with its own driver I/O
 thread) in this process, sharing one Zenoh session connected to a hub process that subscribes to
 `patrolbot/**`. A robot misses a deadline when a SIP period passes without its command (lost or
-stale SIP, or a command later than 100 ms after its SIP).
+stale SIP, or a command later than 100 ms after its SIP). All N controllers start tracking in
+the same instant (a barrier), so their start-up work (Zenoh declarations, anchoring, the info
+record) piles into the first cycles: `missed` counts from the 11th cycle on, `missed_with_startup`
+from the first.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ SIZES = (1, 5, 10, 20, 30, 40, 50)
 QUICK_SIZES = (1, 3)
 DEFAULT_S = 20.0
 QUICK_S = 2.0
+WARMUP_CYCLES = 10  # the first second: every controller starting in the same 100 ms
+START_S = 60.0  # all robots connected within this
 
 
 def _step(n: int, dur: float, hub: Hub, session: Any) -> dict[str, Any]:
@@ -26,12 +31,16 @@ def _step(n: int, dur: float, hub: Hub, session: Any) -> dict[str, Any]:
     with Emulator(robots=n) as emu:
         logs: list[Any] = [None] * n
         errors: list[str] = []
+        # Every controller starts tracking at once, after all of them have connected and loaded
+        # their configuration: the start-up of one must not count as the run time of another.
+        start = threading.Barrier(n, timeout=START_S)
 
         def drive(i: int) -> None:
             try:
-                logs[i] = timed_run(emu.urls[i], ref, session=session)
+                logs[i] = timed_run(emu.urls[i], ref, session=session, on_connected=lambda _r: start.wait())
             except Exception as exc:  # one robot failing to connect is a result, not a crash
-                errors.append(f"robot {i + 1}: {exc}")
+                start.abort()
+                errors.append(f"robot {i + 1}: {type(exc).__name__}: {exc}")
 
         before = hub.count() or 0
         cpu0, ecpu0, t0 = time.process_time(), emu.cpu_s(), time.monotonic()
@@ -39,17 +48,18 @@ def _step(n: int, dur: float, hub: Hub, session: Any) -> dict[str, Any]:
         for t in threads:
             t.start()
         for t in threads:
-            t.join(dur + 60.0)
+            t.join(dur + START_S + 30.0)
         wall = time.monotonic() - t0
         cpu1, ecpu1 = time.process_time(), emu.cpu_s()
     time.sleep(0.3)  # the hub's last samples
     received = (hub.count() or 0) - before
     done = [lg for lg in logs if lg is not None and lg.result is not None]
-    timings = [lg.timing() for lg in done]
-    missed = sum(t["missed"] for t in timings) + (n - len(done))
+    timings = [lg.timing(first=WARMUP_CYCLES) for lg in done]
+    lost = n - len(done)
     return {
-        "robots": n, "missed": missed,
-        "robots_missing": sum(1 for t in timings if t["missed"]) + n - len(done),
+        "robots": n, "missed": sum(t["missed"] for t in timings) + lost,
+        "missed_with_startup": sum(lg.missed() for lg in done) + lost,
+        "robots_missing": sum(1 for t in timings if t["missed"]) + lost,
         "late": sum(t["late"] or 0 for t in timings),
         "period_p99_dev_ms_worst": max((t["period_p99_dev_ms"] or 0 for t in timings), default=None),
         "sip_to_command_p99_ms_worst": max((t["sip_to_command_p99_ms"] or 0 for t in timings), default=None),
@@ -85,10 +95,12 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
 
 
 def table(res: dict[str, Any]) -> str:
-    hdr = ["N", "missed", "robots missing", "late", "period p99 dev ms (worst)",
-           "SIP->cmd p99 ms (worst)", "controller CPU (cores)", "emulator CPU (cores)", "hub samples"]
-    rows = [[r["robots"], r["missed"], r["robots_missing"], r["late"], r["period_p99_dev_ms_worst"],
-             r["sip_to_command_p99_ms_worst"], r["controller_cpu_share"], r["emulator_cpu_share"],
+    hdr = ["N", "missed", "missed incl. first 1 s", "robots missing", "late (all)",
+           "period p99 dev ms (worst)", "SIP->cmd p99 ms (worst)", "controller CPU (cores)",
+           "emulator CPU (cores)", "hub samples"]
+    rows = [[r["robots"], r["missed"], r["missed_with_startup"], r["robots_missing"], r["late"],
+             r["period_p99_dev_ms_worst"], r["sip_to_command_p99_ms_worst"], r["controller_cpu_share"],
+             r["emulator_cpu_share"],
              r["hub_received"]] for r in res["per_n"]]
     return (md_table(hdr, rows, "{:.3f}") + f"\n\nmax_robots_no_miss = {res['max_robots_no_miss']} "
             f"({res['duration_s']:g} s real time per N, {res['cores']} cores; target >= 20)")
