@@ -309,8 +309,11 @@ def test_lockstep_opt_in_and_step_timeout():
     h.s.start(h.now)
     h.answer_syncs(config=config_packet(), max_s=0.6)
     assert h.s.state == "lockstep"
-    tail = [(c, v) for _, c, v in h.sent][-4:]
-    assert tail == [(cs.ENABLE, 1), (cs.ENCODER, 2), (cs.SIM_STAT, 2), (cs.SIM_LOCKSTEP, 1)]
+    sent = [(c, v) for _, c, v in h.sent]
+    first = sent.index((cs.SIM_LOCKSTEP, 1))
+    assert sent[first - 3:first + 1] == [(cs.ENABLE, 1), (cs.ENCODER, 2), (cs.SIM_STAT, 2),
+                                         (cs.SIM_LOCKSTEP, 1)]
+    assert set(sent[first:]) == {(cs.SIM_LOCKSTEP, 1)}  # later: only retries of the request
     h.feed(encode_packet(bytes((0xF1, 1, 0, 0, 0, 0))))
     assert h.s.connected and h.s.lockstep
     h.advance(2.0, step=0.1)  # no SIPs, no step outstanding: not lost

@@ -341,3 +341,55 @@ def test_low_battery_is_reported_in_the_sip():
 def test_estop_fault_file_aborts_a_run_safely():
     res = run_tracking("sim://fault-estop", "fig5")
     assert res.aborted and "e-stop" in res.reason and 95 <= res.cycles <= 110
+
+
+# ---- the driver's lockstep under loss (sans-IO ClientSession) ----------------------------------
+
+def _client_to_lockstep(ack: bool):
+    from patrolbot.protocol import client as cs
+    from patrolbot.protocol.packets import LockstepAck
+    from sim_server.emulator import RobotEmulator
+
+    sess = cs.ClientSession(cs.SessionOptions(lockstep=True))
+    emu = RobotEmulator(PARAMS, allow_lockstep=True)
+    emu.begin_session(0.0)
+    sent = PacketReader()
+    cmds: list[tuple[float, int, int | None]] = []
+    now = 0.0
+    sess.start(now)
+    while now < 3.0 and not sess.connected:
+        now += 0.01
+        sess.poll(now)
+        out = sess.data_to_send()
+        for body in sent.feed(out):
+            c = decode_command(body)
+            cmds.append((now, c.cmd, c.value))
+        emu.feed(out, now)
+        back = emu.poll(now)
+        if not ack:  # every lockstep ack is lost on the way
+            back = b"".join(p for p in split_packets(back) if p[3] != LockstepAck.PTYPE)
+        sess.receive_data(back, now)
+    return sess, emu, cmds
+
+
+def test_lost_lockstep_acks_are_retried_then_both_sides_agree_on_real_time():
+    sess, emu, cmds = _client_to_lockstep(ack=False)
+    requests = [v for _, c, v in cmds if c == 241]
+    assert requests.count(1) >= 3 and requests[-1] == 0  # retried, then "real time" to be sure
+    assert sess.connected and not sess.lockstep and not emu.clock.lockstep
+
+
+def test_a_lost_sip_in_lockstep_is_re_stepped_not_a_lost_link():
+    sess, emu, cmds = _client_to_lockstep(ack=True)
+    assert sess.lockstep and emu.clock.lockstep
+    now = 5.0
+    sess.step(now, 1)
+    emu.feed(sess.data_to_send(), now)
+    emu.poll(now)  # this SIP is lost
+    for _ in range(12):  # 120 ms later the client asks again; that SIP arrives
+        now += 0.01
+        sess.poll(now)
+        emu.feed(sess.data_to_send(), now)
+        sess.receive_data(emu.poll(now), now)
+    assert sess.resteps == 1 and sess.connected and sess.steps_outstanding == 0
+    assert emu.stats.steps >= 2

@@ -239,8 +239,15 @@ class ClientSession:
                 self._aux = now
         elif st == "baud":
             self._poll_baud(now)
-        elif st == "lockstep" and now >= self._deadline:
-            self._connected(now)
+        elif st == "lockstep":
+            if now >= self._deadline:
+                # No answer: say "real time" too, so a server whose ack was lost does not stay
+                # frozen waiting for SIM_STEPs we will never send.
+                self._cmd(SIM_LOCKSTEP, 0, now)
+                self._connected(now)
+            elif now - self._aux >= self.t.config_retry_s:
+                self._cmd(SIM_LOCKSTEP, 1, now)  # the request or its ack may have been lost
+                self._aux = now
         elif st == "connected":
             self._poll_connected(now)
         elif st == "closing" and now >= self._deadline:
@@ -488,6 +495,7 @@ class ClientSession:
             self._cmd(SIM_STAT, 2, now)  # always with the int (spec 3: a bare SIM_STAT means stop)
         if self.opt.lockstep:
             self._cmd(SIM_LOCKSTEP, 1, now)
+            self._aux = now
             self._enter("lockstep", now + self.t.lockstep_wait_s)
             return
         self._connected(now)
