@@ -276,16 +276,21 @@ def long_circle(duration_s: float, settle_s: float = 1.0) -> Any:
 
 def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: float = 1.0,
               session: Any = None, mcap_path: str | None = None, controller: str = "smc",
-              stale_s: float = 0.3, on_connected: Any = None) -> CycleLog:
+              stale_s: float = 0.3, on_connected: Any = None, params: Any = None,
+              before_connect: Any = None) -> CycleLog:
     """One tracking run on `url` recording per-cycle times; telemetry on when session/mcap_path given.
 
-    on_connected(robot) runs after all set-up, just before the loop (fleet: a start barrier).
+    on_connected(robot) runs after all set-up, just before the loop (fleet: a start barrier);
+    before_connect() just before the handshake. params: RobotParams given to the driver and the law
+    (None: chosen from the robot's subclass, as `patrolbot run` does).
     """
     from controller.runner import run_tracking
     from patrolbot.robot import Robot
 
     log = CycleLog()
-    rob = Robot(url, lockstep=lockstep, link_timeout_s=0.5, connect_timeout_s=15.0)
+    rob = Robot(url, lockstep=lockstep, link_timeout_s=0.5, connect_timeout_s=15.0, params=params)
+    if before_connect is not None:
+        before_connect()
     t0 = time.perf_counter()
     rob.connect()
     log.connect_s = time.perf_counter() - t0
@@ -314,7 +319,8 @@ def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: flo
     try:
         log.result = run_tracking(rob, reference, controller=controller, settle_s=settle_s,
                                   realtime=not lockstep, log_path=mcap_path, sinks=sinks,
-                                  on_cycle=on_cycle, stale_s=stale_s, on_connected=on_connected)
+                                  on_cycle=on_cycle, stale_s=stale_s, on_connected=on_connected,
+                                  robot_params=params)
     finally:
         t1 = time.perf_counter()
         rob.close()

@@ -18,39 +18,57 @@ from typing import Any
 
 from .common import Emulator, Hub, long_circle, md_table, timed_run
 
-SIZES = (1, 5, 10, 20, 30, 40, 50)
+SIZES = (1, 5, 10, 20, 30, 40, 50, 64)  # 64: the emulator's limit
 QUICK_SIZES = (1, 3)
 DEFAULT_S = 20.0
 QUICK_S = 2.0
 WARMUP_CYCLES = 10  # the first second: every controller starting in the same 100 ms
+SETUP_AT_ONCE = 2
 START_S = 60.0  # all robots connected within this
 
 
 def _step(n: int, dur: float, hub: Hub, session: Any) -> dict[str, Any]:
+    from patrolbot.params import load_robot_params
+
     ref = long_circle(dur)
+    params = load_robot_params("patrolbot")  # parsed once, not once per robot
     with Emulator(robots=n) as emu:
         logs: list[Any] = [None] * n
         errors: list[str] = []
         # Every controller starts tracking at once, after all of them have connected and loaded
         # their configuration: the start-up of one must not count as the run time of another.
-        start = threading.Barrier(n, timeout=START_S)
+        # At most SETUP_AT_ONCE handshakes and set-ups at a time, so the robots already connected
+        # keep getting their SIPs read (40 parallel handshakes starved some links past 0.5 s).
+        t_go: list[tuple[float, float, float | None]] = []  # (monotonic, process CPU, emulator CPU)
+
+        def go() -> None:
+            t_go.append((time.monotonic(), time.process_time(), emu.cpu_s()))
+
+        start = threading.Barrier(n, timeout=START_S, action=go)
+        setup = threading.Semaphore(SETUP_AT_ONCE)
+
+        def ready(_robot: Any) -> None:
+            setup.release()
+            start.wait()
 
         def drive(i: int) -> None:
             try:
-                logs[i] = timed_run(emu.urls[i], ref, session=session, on_connected=lambda _r: start.wait())
+                logs[i] = timed_run(emu.urls[i], ref, session=session, params=params,
+                                    before_connect=lambda: setup.acquire(timeout=START_S), on_connected=ready)
             except Exception as exc:  # one robot failing to connect is a result, not a crash
+                setup.release()  # (an extra permit after a failure only speeds up the others)
                 start.abort()
                 errors.append(f"robot {i + 1}: {type(exc).__name__}: {exc}")
 
         before = hub.count() or 0
-        cpu0, ecpu0, t0 = time.process_time(), emu.cpu_s(), time.monotonic()
         threads = [threading.Thread(target=drive, args=(i,), daemon=True) for i in range(n)]
         for t in threads:
             t.start()
         for t in threads:
             t.join(dur + START_S + 30.0)
-        wall = time.monotonic() - t0
-        cpu1, ecpu1 = time.process_time(), emu.cpu_s()
+        t1, cpu1, ecpu1 = time.monotonic(), time.process_time(), emu.cpu_s()
+        t0, cpu0, ecpu0 = t_go[0] if t_go else (t1, cpu1, ecpu1)
+        wall = max(1e-6, t1 - t0)  # the tracking part: from the common start to the last robot's end
     time.sleep(0.3)  # the hub's last samples
     received = (hub.count() or 0) - before
     done = [lg for lg in logs if lg is not None and lg.result is not None]

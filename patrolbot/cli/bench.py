@@ -35,7 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true", help="short runs (seconds each; the smoke test uses it)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="real-time seconds per run for loop (default 120), cycle (30), fleet (20 per N)")
-    p.add_argument("--sizes", metavar="N,N,...", help="fleet sizes to try (default 1,5,10,20,30,40,50)")
+    p.add_argument("--sizes", metavar="N,N,...", help="fleet sizes to try (default 1,5,10,20,30,40,50,64)")
     p.add_argument("--repeats", type=int, metavar="K",
                    help="lockstep: runs per condition (median; default 3)")
     p.set_defaults(func=run)
