@@ -170,6 +170,7 @@ class Robot:
         self._sips = 0
         self._last_sip_t: float | None = None
         self._reconnects = 0
+        self._handshake_reopens = 0  # TCP reconnects inside one handshake (see _reopen_after_stale_close)
         self._refused = 0
         self._clipped = 0
         self._missed = 0
@@ -192,6 +193,7 @@ class Robot:
         if self._thread is not None:
             raise PatrolbotError("already connected (call close() first)")
         self._stop.clear()
+        self._handshake_reopens = 0
         try:
             if self.address.kind == "sim":
                 from .simlink import SimLink
@@ -770,6 +772,8 @@ class Robot:
             if self._link_state in ("lost", "closed") and self._transport is None:
                 return
             was_connected = self._link_state == "connected"
+            if not was_connected and self._reopen_after_stale_close(reason):
+                return
             if self._pending is not None:
                 self._finalize_pending()
             self._close_transport()
@@ -785,6 +789,22 @@ class Robot:
                         self.latest = replace(self.latest, stale=True)
                     log.warning("%s: link lost: %s", self.robot, reason)
             self._cond.notify_all()
+
+    def _reopen_after_stale_close(self, reason: str) -> bool:
+        """Mid-handshake we CLOSEd a server that looked still open (spec 2.7); a TCP server then
+        ends the connection, as the emulator and MobileSim do. Connect again instead of failing."""
+        sess, target = self._session, self._tcp_target
+        if (sess is None or not sess.stale_closes or target is None or target.kind != "tcp"
+                or self._handshake_reopens >= 3):
+            return False
+        self._handshake_reopens += 1
+        self._close_transport()
+        try:
+            self._start_session(first=self.info is None)
+        except UnavailableError:
+            return False
+        log.info("%s: %s after a stale-session CLOSE; connecting again", self.robot, reason)
+        return True
 
     def _close_transport(self) -> None:
         tr, self._transport = self._transport, None

@@ -393,3 +393,41 @@ def test_a_lost_sip_in_lockstep_is_re_stepped_not_a_lost_link():
         sess.receive_data(emu.poll(now), now)
     assert sess.resteps == 1 and sess.connected and sess.steps_outstanding == 0
     assert emu.stats.steps >= 2
+
+
+class CorruptSyncReplies(FaultLink):
+    """Corrupts the first three SYNC0 replies and the first SYNC2 reply (4 misses, server synced)."""
+
+    def __init__(self, emu) -> None:
+        super().__init__(Faults(), emu)
+        self.todo = {0: 3, 2: 1}
+
+    def outbound(self, data: bytes, now: float) -> bytes:
+        out = []
+        for p in split_packets(data):
+            if len(p) > 3 and self.todo.get(p[3], 0) > 0 and (p[3] != 2 or self.todo[0] == 0):
+                self.todo[p[3]] -= 1
+                p = p[:-1] + bytes([p[-1] ^ 0xFF])
+            out.append(p)
+        return b"".join(out)
+
+
+def test_handshake_survives_a_corrupted_sync_reply_and_the_servers_close():
+    """After 4 misses the client sends OPEN to dislodge a synced server (as ARIA); the SIPs that
+    follow look like a stale session, so it CLOSEs, and a TCP server then ends the connection.
+    The connect used to fail with 'connection closed by the robot'; it now connects again."""
+    links: list[CorruptSyncReplies] = []
+
+    def factory(emu):
+        links.append(CorruptSyncReplies(emu))
+        return links[-1]
+
+    server = EmulatorServer(PARAMS, load_scenario("nominal"), port=0, allow_lockstep=True,
+                            link_factory=factory).start()
+    try:
+        with Robot(_url(server), lockstep=True, connect_timeout_s=10.0) as robot:
+            assert robot.info.lockstep and robot.next_state(timeout=2.0) is not None
+        assert links[0].todo == {0: 0, 2: 0} and len(links) == 1
+        assert server.endpoint(0).clients_served == 2  # the second connection after the CLOSE
+    finally:
+        server.stop()
