@@ -32,6 +32,7 @@ COMMAND_MODES = ("vel", "vel2")
 LOCKSTEP_WAIT_S = 2.0  # in lockstep the robot's clock stops while we wait: only a dead emulator trips this
 ENCODER_PREROLL = 10  # states to wait for the first encoder pose (--pose-source encoder)
 REFUSED_LIMIT = 5  # consecutive refused motion commands before the run aborts
+STALL_LIMIT = 5  # consecutive SIPs with a wheel-stall bit (0.5 s) before the run aborts
 REST_WAIT_S = 2.0  # robot time allowed to come to rest after the stop, before ENABLE 0
 
 
@@ -147,6 +148,7 @@ class TrackingLoop:
         self.trace: dict[str, list[float]] = {k: [] for k in TRACE_KEYS}
         self.skipped = 0
         self._refused = 0
+        self._stalled = 0
         self._wall0_ns = time.time_ns()
         self._mono0 = time.monotonic()
         self._last_t: float | None = None  # host time of the last state used
@@ -214,6 +216,11 @@ class TrackingLoop:
             self._publish(st, r, out, (x, y, th), truth, timing, latency)
             if self.on_cycle is not None:
                 self.on_cycle(k, st, out)
+            # A wheel that stays stalled is blocked (an obstacle): driving on only winds the law up.
+            self._stalled = self._stalled + 1 if (st.stall_left or st.stall_right) else 0
+            if self._stalled >= STALL_LIMIT:
+                side = "left" if st.stall_left else "right"
+                raise _Abort(f"wheel stalled ({side}) for {STALL_LIMIT} SIPs")
             k += 1
             if t >= end_t - 1e-9:
                 return

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 from controller.metrics import PAPER_BAR
 from controller.runner import run_tracking
-from patrolbot.errors import LinkError
+from patrolbot.errors import LinkError, UnavailableError
 from patrolbot.params import load_robot_params
 from patrolbot.robot import Robot
 from sim_server.scenario import load_scenario
@@ -55,6 +55,7 @@ class Row:
     completed: int = 0
     within_bar: int = 0
     degraded_safe: int = 0
+    connect_failures: int = 0  # one-line error before the run started (robot never moved)
     unsafe: int = 0
     worst_bar_fraction: float = 0.0
     cycles_min: int = NOMINAL_CYCLES
@@ -78,8 +79,14 @@ def tracking_row(label: str, scenario: str, overrides: list[str], runs: int, rea
                                 allow_lockstep=True).start()
         try:
             seen: dict = {}
-            res = run_tracking(f"tcp://{server.endpoints[0]['tcp']}", "fig5", realtime=realtime,
-                               on_connected=lambda robot, seen=seen: seen.update(robot=robot))
+            try:
+                res = run_tracking(f"tcp://{server.endpoints[0]['tcp']}", "fig5", realtime=realtime,
+                                   on_connected=lambda robot, seen=seen: seen.update(robot=robot))
+            except UnavailableError as exc:  # could not even connect: nothing moved
+                row.runs += 1
+                row.connect_failures += 1
+                row.reasons.append(f"connect: {exc}"[:60])
+                continue
             fw = server.robot(0).firmware
             # safe = the robot comes to rest with the motors off, whatever happened
             safe = _rest_after(fw, time.monotonic(), 3.0) is not None and not fw.motors_enabled
@@ -189,13 +196,14 @@ def _fmt(r: Row) -> str:
 
 
 def table(rows: list[Row]) -> str:
-    head = ("| fault | mode | runs | completed (within bar) | degraded, safe | unsafe | worst figure / bar "
-            "| min cycles (of 356) | packets lost / corrupted | abort reason |")
-    lines = [head, "|" + "---|" * 10]
+    head = ("| fault | mode | runs | completed (within bar) | degraded, safe | no connect | unsafe "
+            "| worst figure / bar | min cycles (of 356) | packets lost / corrupted | abort reason |")
+    lines = [head, "|" + "---|" * 11]
     for r in rows:
-        lines.append(f"| {r.fault} | {r.mode} | {r.runs} | {r.completed} ({r.within_bar}) | {r.degraded_safe} "
-                     f"| {r.unsafe} | {r.worst_bar_fraction:.2f} | {r.cycles_min} "
-                     f"| {r.lost_packets} / {r.corrupted_packets} | {'; '.join(r.reasons) or '-'} |")
+        cells = [r.fault, r.mode, r.runs, f"{r.completed} ({r.within_bar})", r.degraded_safe,
+                 r.connect_failures, r.unsafe, f"{r.worst_bar_fraction:.2f}", r.cycles_min,
+                 f"{r.lost_packets} / {r.corrupted_packets}", "; ".join(r.reasons) or "-"]
+        lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(lines)
 
 

@@ -431,3 +431,18 @@ def test_handshake_survives_a_corrupted_sync_reply_and_the_servers_close():
         assert server.endpoint(0).clients_served == 2  # the second connection after the CLOSE
     finally:
         server.stop()
+
+
+def test_fig5_with_a_blocked_wheel_aborts_safely_instead_of_winding_up():
+    """Found by the fault matrix: driving on with a blocked wheel, the law wound up and the robot
+    spun at 1.5 m/s after the release (287 x the bar). The loop now stops on a persistent stall."""
+    server = EmulatorServer(PARAMS, load_scenario("fault-stall"), port=0, allow_lockstep=True).start()
+    try:
+        res = run_tracking(_url(server), "fig5", realtime=False)
+        assert res.aborted and res.reason.startswith("wheel stalled (left)"), res.reason
+        assert 100 <= res.cycles <= 112  # blocked at 10 s, stall bit 0.5 s later, 5 SIPs of it
+        fw = server.robot(0).firmware
+        assert not fw.motors_enabled
+        assert max(abs(v) for v in res.trace["v_cmd"]) < 1.0
+    finally:
+        server.stop()
