@@ -442,7 +442,7 @@ def test_fig5_with_a_blocked_wheel_aborts_safely_instead_of_winding_up():
         assert res.aborted and res.reason.startswith("wheel stalled (left)"), res.reason
         assert 100 <= res.cycles <= 112  # blocked at 10 s, stall bit 0.5 s later, 5 SIPs of it
         fw = server.robot(0).firmware
-        assert not fw.motors_enabled
-        assert max(abs(v) for v in res.trace["v_cmd"]) < 1.0
+        assert not fw.motors_enabled and abs(fw.plant.v) < 0.05
+        assert res.metrics["max_xe_m"] < 0.5  # stopped while the error was still small
     finally:
         server.stop()
