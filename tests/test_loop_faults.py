@@ -56,6 +56,17 @@ class Recorder(Link):
         with self._lock:
             return [c for c in self.cmds if c[0] >= t]
 
+    def wait_for(self, cmd: int, value: int | None, timeout: float = 2.0) -> bool:
+        """True once the emulator has read (cmd, value); the client's close() returns when the
+        bytes are on the socket, the emulator thread reads them a moment later."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                if any(c[1] == cmd and c[2] == value for c in self.cmds):
+                    return True
+            time.sleep(0.01)
+        return False
+
 
 @pytest.fixture
 def emu():
@@ -92,6 +103,7 @@ def test_stale_sips_stop_within_300ms_then_disable_and_close(emu):
     assert res.aborted and res.reason.startswith("stale"), res.reason
     assert not res.lockstep and res.cycles == 26
     assert time.monotonic() - t0 < 8.0
+    assert rec.wait_for(Cmd.CLOSE, 1)
     after = rec.after(rec.muted_at)
     seq = names(after)
     # the first thing after the pause that is not the held command re-sent: VEL 0 and RVEL 0
@@ -136,6 +148,7 @@ def test_exception_in_the_law_stops_disables_and_closes(emu):
         assert abs(robot.latest.v) < 0.01
     finally:
         robot.close()
+    assert rec.wait_for(Cmd.CLOSE, 1)
     seq = names(rec.after(t_fail["t"]))
     i = seq.index(("VEL", 0))
     assert ("RVEL", 0) in seq[i:i + 2]
