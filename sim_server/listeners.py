@@ -7,6 +7,7 @@ through a `Link` object, the hook for injected link faults (default: pass-throug
 
 from __future__ import annotations
 
+import abc
 import errno
 import logging
 import os
@@ -70,8 +71,8 @@ class Link:
 LinkFactory = Callable[[RobotEmulator], Link]
 
 
-class Endpoint:
-    """Base: the descriptors, reading and writing of one robot's link."""
+class Endpoint(abc.ABC):
+    """Base: the descriptors, reading and writing of one robot's link (TCP or pty)."""
 
     kind = "?"
 
@@ -84,21 +85,25 @@ class Endpoint:
         self.last_rx = 0.0  # real time of the last byte received
         self.last_packet_rx = 0.0  # real time of the last *valid* packet received
 
+    @abc.abstractmethod
     def describe(self) -> dict:
-        raise NotImplementedError
+        """Implemented by TcpEndpoint and PtyEndpoint."""
 
+    @abc.abstractmethod
     def register(self, sel: selectors.BaseSelector) -> None:
-        raise NotImplementedError
+        """Implemented by TcpEndpoint and PtyEndpoint."""
 
+    @abc.abstractmethod
     def on_ready(self, sel: selectors.BaseSelector, key: selectors.SelectorKey, mask: int,
                  now: float) -> None:
-        raise NotImplementedError
+        """Implemented by TcpEndpoint and PtyEndpoint."""
 
-    def tick(self, sel: selectors.BaseSelector, now: float) -> None:
-        """Time-driven housekeeping (preemption, inter-byte timeout, fault hooks)."""
+    def tick(self, sel: selectors.BaseSelector, now: float) -> None:  # noqa: B027 (optional hook)
+        """Time-driven housekeeping (preemption, inter-byte timeout, fault hooks); none by default."""
 
+    @abc.abstractmethod
     def close(self) -> None:
-        raise NotImplementedError
+        """Implemented by TcpEndpoint and PtyEndpoint."""
 
     # ---- shared helpers ------------------------------------------------------------------
 
