@@ -6,10 +6,15 @@
 Paced by `robot.next_state()` (in lockstep each call advances the emulator one cycle). The
 reference is anchored at the robot's first pose shifted by the initial error; its time is robot
 time (UCTIME) since the first state, so lockstep and real time give the same t per SIP.
+
+With `resume_s > 0` a stale state or a lost link stops the robot at once as always, then waits
+up to resume_s (wall time) for fresh state; the reference time is shifted by the outage so the
+run resumes where it paused (counted in `resumes` / `outage_s`, run marked `degraded`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -34,6 +39,7 @@ ENCODER_PREROLL = 10  # states to wait for the first encoder pose (--pose-source
 REFUSED_LIMIT = 5  # consecutive refused motion commands before the run aborts
 STALL_LIMIT = 5  # consecutive SIPs with a wheel-stall bit (0.5 s) before the run aborts
 REST_WAIT_S = 2.0  # robot time allowed to come to rest after the stop, before ENABLE 0
+RESUME_RAMP_MIN_S = 1.0  # shortest ramp of the reference back to speed after a resume
 
 
 @dataclass(frozen=True)
@@ -48,6 +54,7 @@ class LoopConfig:
     stale_s: float = 0.3
     late_s: float = 0.02
     max_dt_factor: float = 2.0  # the law's dt is the robot-time period, at most this many Ts
+    resume_s: float = 0.0  # > 0: after a stale state / link loss, wait that long to resume (0: abort)
 
     def check(self) -> None:
         if self.pose_source not in POSE_SOURCES:
@@ -60,6 +67,8 @@ class LoopConfig:
             raise ConfigError(f"initial error must be 3 finite numbers, got {self.initial_error}")
         if not self.stale_s > 0:
             raise ConfigError(f"stale timeout must be > 0 s, got {self.stale_s}")
+        if not (math.isfinite(self.resume_s) and self.resume_s >= 0):
+            raise ConfigError(f"resume time must be >= 0 s, got {self.resume_s}")
 
 
 @dataclass
@@ -91,6 +100,9 @@ class RunResult:
     log: str | None = None
     anchor: tuple[float, float, float] | None = None  # reference start pose in the odometry frame
     trace: dict[str, list[float]] = field(default_factory=dict, repr=False)  # per-cycle columns
+    resumes: int = 0  # outages (stale state / link loss) the run resumed after
+    outage_s: float = 0.0  # wall time lost in those outages
+    degraded: bool = False  # True when the run resumed at least once
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -105,6 +117,7 @@ class RunResult:
             "settle_s": self.settle_s, "interrupted": self.interrupted, "timing": self.timing,
             "extended": self.extended, "log": self.log,
             "anchor": None if self.anchor is None else list(self.anchor),
+            "resumes": self.resumes, "outage_s": self.outage_s, "degraded": self.degraded,
         }
 
 
@@ -154,6 +167,10 @@ class TrackingLoop:
         self._last_t: float | None = None  # host time of the last state used
         self._prev_truth: tuple[float, float, float, float] | None = None
         self._t = 0.0
+        self.resumes = 0
+        self.outage_s = 0.0
+        self._host_shift = 0.0  # robot time removed by resumes, also taken off host times for the monitor
+        self._ramp: tuple[float, float] | None = None  # (reference t at the resume, ramp length s)
 
     # ---- the run ---------------------------------------------------------------------------
 
@@ -200,11 +217,15 @@ class TrackingLoop:
         end_t = ref.duration + cfg.settle_s
         k = 0
         while True:
-            t = self.timebase(st.robot_time)
+            t_robot = self.timebase(st.robot_time)
+            t, scale = self._warped(t_robot)
             self._t = t
-            timing = self.monitor.tick(t, st.t, robot_clock=getattr(st.sip, "uctime", None) is not None)
+            timing = self.monitor.tick(t_robot, st.t - self._host_shift,
+                                       robot_clock=getattr(st.sip, "uctime", None) is not None)
             x, y, th = self._pose(st)
             r = ref.sample(t)
+            if scale is not None:
+                r = self._scaled(r, *scale)
             dt = min(max(timing.period_s, 0.5 * self.ts), cfg.max_dt_factor * self.ts)
             out = self.law.step(State(x, y, th, st.v, st.w), r, dt)
             self._command(out)
@@ -243,14 +264,88 @@ class TrackingLoop:
             except LinkError as exc:
                 if "no SIP" in str(exc):
                     waited = time.monotonic() - (self._last_t or now)
-                    raise _Abort(f"stale: no SIP for {waited:.2f} s (limit {stale:g} s)") from None
-                raise
+                    why = f"stale: no SIP for {waited:.2f} s (limit {stale:g} s)"
+                elif self.cfg.resume_s > 0:
+                    why = f"link: {exc}"
+                else:
+                    raise
+                if self.cfg.resume_s > 0:
+                    return self._outage(why)
+                raise _Abort(why) from None
             age = time.monotonic() - st.t
             if st.stale or (not self.lockstep and age > stale):
                 self.skipped += 1  # never drive on stale data; a fresher SIP may be queued behind it
                 continue
             self._last_t = st.t
             return st
+
+    def _outage(self, why: str) -> Any:
+        """Stop now, wait up to resume_s for a fresh state, re-arm and rebase; _Abort on timeout."""
+        cfg, robot = self.cfg, self.robot
+        t_last = self._last_t if self._last_t is not None else time.monotonic()
+        log.warning("%s: stopped, waiting up to %g s to resume", why, cfg.resume_s)
+        try:
+            robot.stop()  # never drive on stale data, even while waiting
+        except Exception as exc:  # link gone: the firmware stops on the dropped connection/watchdog
+            log.warning("stop command not sent: %s", exc)
+        reconnects = bool(getattr(robot, "auto_reconnect", False))
+        deadline = time.monotonic() + cfg.resume_s
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise _Abort(f"{why}; no fresh state within {cfg.resume_s:g} s (resume)")
+            try:
+                st = robot.next_state(timeout=min(left, 0.5))
+            except LinkError as exc:
+                msg = str(exc)
+                if "not connected" in msg or ("no SIP" not in msg and not reconnects):
+                    raise _Abort(f"{why}; {msg}") from None  # no way back on this link
+                continue  # silent or reconnecting (the driver backs off): keep waiting
+            if st.stale or (not self.lockstep and time.monotonic() - st.t > cfg.stale_s):
+                self.skipped += 1
+                continue
+            break
+        if not st.motors_enabled:  # a fresh OPEN leaves the motors disabled
+            robot.enable(True)
+        if self.timebase.t0 is not None:  # (before the first state there is nothing to shift)
+            shift = self.timebase(st.robot_time) - (self._t + self.ts)  # resume one Ts after the pause
+            self.timebase.t0 += shift
+            self._host_shift += shift
+            # The robot restarts from rest: ease the reference back up to speed instead of a step.
+            # The ramp starts at the pause (the robot stopped about where the last state put it),
+            # so the first sample after the resume is only just past the last one.
+            ref = self.reference or self.reference_in
+            r = ref.sample(self._t)
+            a_max = getattr(ref.limits, "a_max", 0.0) or 0.25
+            self._ramp = (self._t, max(RESUME_RAMP_MIN_S, 2.0 * abs(r.v) / a_max))
+        self.law.reset(st.v, st.w)  # the integrator restarts from the measured velocities
+        self._prev_truth = None
+        self._stalled = self._refused = 0
+        self.resumes += 1
+        self.outage_s += st.t - t_last
+        self._last_t = st.t
+        log.warning("resumed after %.2f s (%d)", st.t - t_last, self.resumes)
+        return st
+
+    def _warped(self, t: float) -> tuple[float, tuple[float, float] | None]:
+        """Reference time after a resume: its rate eases 0 -> 1 over the ramp (None: no scaling)."""
+        if self._ramp is None:
+            return t, None
+        t_r, length = self._ramp
+        u = t - t_r
+        if u >= length:  # ramp done: the reference runs length/2 behind, fold that into the time base
+            self._ramp = None
+            self.timebase.t0 = (self.timebase.t0 or 0.0) + length / 2
+            self._host_shift += length / 2
+            return t - length / 2, None
+        x = max(u, 0.0) / length  # smoothstep rate s = 3x^2 - 2x^3: no acceleration step at either end
+        return t_r + length * (x ** 3 - x ** 4 / 2), (3 * x * x - 2 * x ** 3, (6 * x - 6 * x * x) / length)
+
+    @staticmethod
+    def _scaled(r: Any, s: float, ds: float) -> Any:
+        """The sample of the time-warped reference: rates times s, accelerations by the chain rule."""
+        return dataclasses.replace(r, v=r.v * s, w=r.w * s, dv=r.dv * s * s + r.v * ds,
+                                   dw=r.dw * s * s + r.w * ds)
 
     def _pose(self, st: Any) -> tuple[float, float, float]:
         if self.cfg.pose_source == "encoder" and st.enc_pose is not None:
@@ -366,4 +461,5 @@ class TrackingLoop:
             pose_source=self.cfg.pose_source, command=self.cfg.command,
             initial_error=tuple(self.cfg.initial_error), settle_s=self.cfg.settle_s, timing=stats,
             interrupted=interrupted, anchor=getattr(self, "anchor_pose", None), trace=self.trace,
+            resumes=self.resumes, outage_s=self.outage_s, degraded=self.resumes > 0,
         )

@@ -48,6 +48,7 @@ def run_tracking(
     link_timeout_s: float = 0.5,
     stale_s: float = 0.3,
     late_s: float = 0.02,
+    resume_s: float = 0.0,
     anchor: bool = True,
     on_cycle: Callable[[int, Any, Any], None] | None = None,
     on_connected: Callable[[Any], None] | None = None,
@@ -72,6 +73,9 @@ def run_tracking(
         result; attachments: the YAML files used); finished even on SIGINT/SIGTERM.
     sinks(robot_id) -> [sink, ...]: extra telemetry sinks (e.g. a ZenohSink), closed here.
     stale_s: abort with a safe stop when no SIP arrives for that long (real time).
+    resume_s: 0 = abort on a stale state / link loss; > 0 = stop, reconnect (an owned robot gets
+        auto_reconnect) and resume if fresh state comes within resume_s (result: resumes, outage_s,
+        degraded).
     on_cycle(k, state, out): called each cycle after the command; on_connected(robot) once.
     Raises ConfigError/UsageError/UnavailableError/IOFailure before the run starts; once it has
     started, every failure ends as `aborted=True` with a `reason` (robot stopped and disabled).
@@ -83,7 +87,8 @@ def run_tracking(
     if controller not in LAW_NAMES:
         raise ConfigError(f"unknown controller {controller!r}: known are {', '.join(LAW_NAMES)}")
     cfg = LoopConfig(settle_s=settle_s, initial_error=tuple(float(v) for v in initial_error),
-                     pose_source=pose_source, command=command, anchor=anchor, stale_s=stale_s, late_s=late_s)
+                     pose_source=pose_source, command=command, anchor=anchor, stale_s=stale_s, late_s=late_s,
+                     resume_s=resume_s)
     cfg.check()
     params0 = (robot_params if isinstance(robot_params, RobotParams)
                else load_robot_params(robot_params or "patrolbot"))
@@ -116,10 +121,14 @@ def run_tracking(
             raise UsageError("--set overrides need a sim:// robot")
         lockstep = (is_sim if realtime is None else not realtime)
         fixed = params0 if robot_params is not None else None  # else chosen from the subclass
+        # Resuming needs the driver to reconnect after a link loss; short backoff steps so a link
+        # that comes back is found well inside resume_s.
+        rc = ({"auto_reconnect": True, "reconnect_initial_s": 0.2,
+               "reconnect_max_s": min(1.0, max(0.2, resume_s / 4))} if resume_s > 0 else {})
         rob = Robot(robot_str, baud=baud, params=fixed,
                     pose_source=pose_source, lockstep=lockstep, link_timeout_s=link_timeout_s,
                     connect_timeout_s=connect_timeout_s, tcp_connect_timeout_s=min(3.0, connect_timeout_s),
-                    robot_id=robot_id, sim_overrides=sim_overrides)
+                    robot_id=robot_id, sim_overrides=sim_overrides, **rc)
     else:
         rob = robot
     if robot_params is not None and not isinstance(robot_params, RobotParams):

@@ -19,6 +19,7 @@ EPILOG = """examples:
   patrolbot run sim:// --trajectory circle --controller kanayama --log circle.mcap
   patrolbot run tcp://127.0.0.1:8101 --trajectory fig5 --command vel2
   patrolbot run /dev/ttyUSB0 --trajectory my-path.yaml --pose-source encoder
+  patrolbot run tcp://127.0.0.1:8101 --trajectory fig5 --resume 5
 
 On sim:// the emulator runs in lockstep (as fast as possible) unless --realtime; on tcp:// and
 serial robots the loop runs in real time, one control step per SIP (Ts = 100 ms).
@@ -74,6 +75,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="link lost after S seconds without a SIP (default 0.5)")
     p.add_argument("--stale", type=float, default=0.3, metavar="S",
                    help="stop and abort when no SIP arrives for S seconds (default 0.3)")
+    p.add_argument("--resume", type=float, default=0.0, metavar="S",
+                   help="on a stale link or link loss, stay stopped, reconnect and resume the "
+                        "trajectory where it paused if fresh state comes within S seconds "
+                        "(default 0: abort); the result counts resumes/outage_s and is degraded")
     from ..telemetry.zenoh_config import add_zenoh_arguments
 
     add_zenoh_arguments(p)
@@ -121,6 +126,8 @@ def run(args: argparse.Namespace) -> int:
     _positive("--timeout", args.timeout)
     _positive("--link-timeout", args.link_timeout)
     _positive("--stale", args.stale)
+    if not (math.isfinite(args.resume) and args.resume >= 0):
+        raise UsageError(f"--resume must be >= 0 seconds, got {args.resume}")
     ie = parse_initial_error(args.initial_error)
     if args.realtime and not (args.robot.startswith("sim://") or args.scenario):
         pass  # real robots always run in real time; the flag is harmless there
@@ -131,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
         sim_overrides=args.sim_set or None, log_path=args.log, sinks=zenoh_sinks(args),
         robot_params=args.robot_params, robot_id=args.robot_id, baud=args.baud,
         connect_timeout_s=args.timeout, link_timeout_s=args.link_timeout, stale_s=args.stale,
+        resume_s=args.resume,
         anchor=not args.no_anchor)
     out = result.as_dict()
     if args.json:
@@ -174,6 +182,8 @@ def format_result(out: dict[str, Any], paper: bool = True) -> str:
             row += cell(PAPER_BAR.get(key, PAPER_CONVERGENCE_S if key == "convergence_s" else None), fmt)
         lines.append(row)
     status = "ABORTED: " + str(out.get("reason")) if out.get("aborted") else "completed"
+    if out.get("resumes"):
+        status += f" (degraded: {out['resumes']} resume(s), {out.get('outage_s', 0):.2f} s lost)"
     lines.append(f"{status}; {out.get('cycles')} cycles, {out.get('duration_s', 0):.1f} s trajectory time, "
                  f"{out.get('late')} late, {out.get('missed')} missed, {out.get('wall_s', 0):.2f} s wall")
     if out.get("log"):
