@@ -514,9 +514,7 @@ class Robot:
             self._fresh_enc = self._fresh_truth = self._pend_enc = self._pend_truth = None
             if not first:
                 if self._decoder is not None:
-                    self._decoder.resync()
-                if self._odom is not None:
-                    self._odom.resync()
+                    self._decoder.resync()  # the first SIP decides whether the motion carries over
 
     def _wait_connected(self, timeout: float) -> None:
         deadline = time.monotonic() + timeout
@@ -745,6 +743,8 @@ class Robot:
         enc, truth = self._pend_enc, self._pend_truth
         self._pend_enc = self._pend_truth = None
         enc_pose = None
+        if self._decoder.after_reconnect(sip) and self._odom is not None:
+            self._odom.resync()  # the firmware restarted: its tick counters did too
         if enc is not None and self._odom is not None:
             enc_pose = self._odom.update(*enc)
         elif self._odom is not None and self._seen_enc:

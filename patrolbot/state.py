@@ -193,12 +193,26 @@ class StateDecoder:
         self.seq = 0
 
     def resync(self) -> None:
-        """After a reconnect: continue the pose, take a fresh reference."""
+        """After a reconnect: the pose continues; see `after_reconnect` for the first SIP."""
+        self._reconnected = True
+
+    def after_reconnect(self, sip: Any) -> bool:
+        """On the first SIP after a reconnect: True if the firmware restarted, or cannot be told
+        not to have (no UCTIME): the SIP then becomes a fresh reference, as in ARIA. False when
+        the robot clock moved on: the motion made while the link was down is kept."""
+        if not getattr(self, "_reconnected", False):
+            return False
+        self._reconnected = False
+        last, us = self.clock._last, sip.uctime
+        if us is not None and last is not None and ((us - last) & 0xFFFFFFFF) < 0x80000000:
+            return False
         self.pose.resync()
+        return True
 
     def decode(self, sip: Any, raw: bytes, t: float, encoder: tuple[int, int] | None = None,
                enc_pose: EncoderPose | None = None, truth: Truth | None = None) -> RobotState:
         p = self.p
+        self.after_reconnect(sip)  # no-op unless the runtime has not asked already
         x, y, th, th_cont = self.pose.update(sip.x, sip.y, sip.th)
         v_left = sip.left_vel * p.vel_conv / 1000.0
         v_right = sip.right_vel * p.vel_conv / 1000.0

@@ -128,3 +128,31 @@ def test_encoder_arc_matches_the_closed_form():
 def test_encoder_rejects_bad_constants():
     with pytest.raises(ValueError):
         EncoderOdometry(0, 0.24)
+
+
+def _sip(x: int, th: int, uctime: int | None) -> StandardSip:
+    return StandardSip(x=x, y=0, th=th, left_vel=0, right_vel=0, uctime=uctime)
+
+
+def test_reconnect_keeps_the_motion_made_while_the_link_was_down():
+    """Same firmware run (its clock moved on): the SIP deltas across the outage are kept."""
+    dec = StateDecoder(ClientParams())
+    for sip in (_sip(0, 0, 1_000_000), _sip(100, 10, 1_100_000)):
+        dec.decode(sip, b"", 0.0)
+    dec.resync()  # reconnect; the robot coasted 400 mm and turned 50 units meanwhile
+    sip = _sip(500, 60, 2_600_000)
+    assert dec.after_reconnect(sip) is False
+    st = dec.decode(sip, b"", 1.0)
+    assert st.x == pytest.approx(0.5) and st.theta == pytest.approx(60 * 2 * math.pi / 4096)
+
+
+@pytest.mark.parametrize("uctime", [None, 200_000])  # no robot clock / a clock that went back
+def test_reconnect_after_a_restart_takes_a_fresh_reference(uctime):
+    dec = StateDecoder(ClientParams())
+    first = _sip(100, 10, None if uctime is None else 5_000_000)
+    dec.decode(first, b"", 0.0)
+    dec.resync()
+    sip = _sip(0, 0, uctime)  # power-on: odometry back at 0
+    assert dec.after_reconnect(sip) is True
+    st = dec.decode(sip, b"", 1.0)
+    assert st.x == pytest.approx(0.1)  # the pose stays continuous, no jump back to 0

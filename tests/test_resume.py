@@ -104,10 +104,8 @@ def test_link_drop_with_resume_stops_at_once_reconnects_and_finishes_the_traject
     assert abs(res.trace["vd"][i]) < 0.05  # the reference eases back up from rest
 
 
-@pytest.mark.xfail(strict=True, reason="driver: StateDecoder/PoseTracker.resync() after a reconnect "
-                   "drops the odometry moved during the outage (the robot coasts until the emulator "
-                   "sees the socket close), so the estimated heading is off by that rotation")
 def test_link_drop_with_resume_ends_on_the_reference(resumed):
+    # needs the driver to keep the motion made during the outage (same firmware run, clock moved on)
     res, tap, fw = resumed
     xe, ye = res.trace["xe"][-1], res.trace["ye"][-1]
     assert math.hypot(xe, ye) < 0.03, (xe, ye)
