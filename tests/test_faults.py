@@ -11,6 +11,7 @@ import socket
 import time
 
 import pytest
+from helpers_faults import Tap
 from minimal_client import MinimalClient
 
 from controller.metrics import versus_bar
@@ -204,21 +205,6 @@ def test_link_drop_the_emulator_watchdog_stops_the_motors_at_2s():
             assert _rest_time(emu.firmware, t_drop, 1.5) is not None
     finally:
         server.stop()
-
-
-class Tap(FaultLink):
-    """A FaultLink that also records every command the client sent, swallowed or not."""
-
-    def __init__(self, *a, **kw) -> None:
-        super().__init__(*a, **kw)
-        self.reader = PacketReader()
-        self.sent: list[tuple[float, int, int | None]] = []
-
-    def inbound(self, data: bytes, now: float) -> bytes:
-        for body in self.reader.feed(data):
-            c = decode_command(body)
-            self.sent.append((now, c.cmd, c.value))
-        return super().inbound(data, now)
 
 
 def test_link_drop_loop_stops_within_300ms_never_drives_on_stale_data():

@@ -9,35 +9,19 @@ from __future__ import annotations
 import math
 
 import pytest
+from helpers_faults import Tap
 
 from controller.runner import run_tracking
 from controller.trajectories.shapes import circle
 from controller.trajectory import TrajLimits
 from patrolbot.errors import ConfigError
 from patrolbot.params import load_robot_params
-from patrolbot.protocol.commands import Cmd, decode_command
-from patrolbot.protocol.framing import PacketReader
-from sim_server.faults import FaultLink
+from patrolbot.protocol.commands import Cmd
 from sim_server.scenario import load_scenario
 from sim_server.server import EmulatorServer
 
 PARAMS = load_robot_params("patrolbot")
 DROP_AT_S, DROP_FOR_S = 3.0, 1.5
-
-
-class Tap(FaultLink):
-    """A FaultLink that also records (time, cmd, value) of every command the client sent."""
-
-    def __init__(self, *a, **kw) -> None:
-        super().__init__(*a, **kw)
-        self.reader = PacketReader()
-        self.sent: list[tuple[float, int, int | None]] = []
-
-    def inbound(self, data: bytes, now: float) -> bytes:
-        for body in self.reader.feed(data):
-            c = decode_command(body)
-            self.sent.append((now, c.cmd, c.value))
-        return super().inbound(data, now)
 
 
 def _short_arc():
