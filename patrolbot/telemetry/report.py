@@ -180,18 +180,6 @@ def load_run(path: str | os.PathLike[str], robot: str | None = None, prefix: str
 
 # ---- metrics ---------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class _Ref:
-    """The reference pose of one cycle, shaped like a RefSample for `add_pose`."""
-
-    t: float
-    x: float
-    y: float
-    theta: float
-    v: float
-    w: float
-
-
 def pair_index(stamps: np.ndarray, ref_stamps: np.ndarray) -> np.ndarray:
     """For each record, the index of the reference with the same timestamp (-1 if none).
 
@@ -221,6 +209,7 @@ def run_metrics(run: RunLog) -> tuple[dict[str, Any] | None, dict[str, Any] | No
     Truth: `add_pose(t, x, y, theta, ref)` per sim/truth record against its cycle's reference.
     """
     from controller.metrics import MetricsAccumulator, extended_metrics
+    from controller.trajectory import RefSample
 
     metrics = truth = extended = None
     c = _cycles(run, "control/error")
@@ -239,7 +228,7 @@ def run_metrics(run: RunLog) -> tuple[dict[str, Any] | None, dict[str, Any] | No
         acc = MetricsAccumulator()
         for k in np.flatnonzero(idx >= 0):
             j = idx[k]
-            r = _Ref(*(float(ref[n][j]) for n in ("t", "x", "y", "theta", "v", "omega")))
+            r = RefSample(*(float(ref[n][j]) for n in ("t", "x", "y", "theta", "v", "omega")), 0.0, 0.0)
             acc.add_pose(r.t, float(tr["x"][k]), float(tr["y"][k]), float(tr["theta"][k]), r)
         if len(acc):
             truth = acc.result()
