@@ -18,7 +18,19 @@ from .trajectories.reference import TS_DEFAULT
 
 
 @dataclass(frozen=True)
-class SmcGains:
+class _LawLimits:
+    """Limits every law shares: accelerations, and speeds (None: the robot's own)."""
+
+    a_max: float = bounded(1.0, gt=0, unit="m/s^2")
+    alpha_max: float = bounded(3.0, gt=0, unit="rad/s^2")
+    v_max: float | None = bounded(None, gt=0, unit="m/s")
+    w_max: float | None = bounded(None, gt=0, unit="rad/s")
+    wheel_v_max: float | None = bounded(None, gt=0, unit="m/s")
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class SmcGains(_LawLimits):
     """The corrected law (controller-notes 2.3): the paper's gains plus phi1, phi2 and limits."""
 
     gamma1: float = bounded(0.75, gt=0, unit="1/s")
@@ -30,20 +42,14 @@ class SmcGains:
     p2: float = bounded(0.5, min=0, unit="rad/s^2")
     phi1: float = bounded(0.2, gt=0, unit="m/s")
     phi2: float = bounded(0.2, gt=0, unit="rad/s")
-    a_max: float = bounded(1.0, gt=0, unit="m/s^2")
-    alpha_max: float = bounded(3.0, gt=0, unit="rad/s^2")
     c_min: float = bounded(0.2, gt=0, max=1.0)
     robust: bool = False
     delta1: float = bounded(0.144, min=0, max=0.99)  # d_alpha_max / alpha_nom (Table I)
     delta2: float = bounded(0.104, min=0, max=0.99)  # d_beta_max / beta_nom
-    v_max: float | None = bounded(None, gt=0, unit="m/s")  # None: the robot's
-    w_max: float | None = bounded(None, gt=0, unit="rad/s")
-    wheel_v_max: float | None = bounded(None, gt=0, unit="m/s")
-    description: str = ""
 
 
 @dataclass(frozen=True)
-class SmcPaperGains:
+class SmcPaperGains(_LawLimits):
     """The paper's (25)-(29) as printed: one phi, the Table I uncertainty bounds."""
 
     gamma1: float = bounded(0.75, gt=0, unit="1/s")
@@ -56,28 +62,16 @@ class SmcPaperGains:
     phi: float = bounded(0.2, gt=0)
     d_alpha_max: float = bounded(0.033, min=0)
     d_beta_max: float = bounded(0.12, min=0)
-    a_max: float = bounded(1.0, gt=0, unit="m/s^2")
-    alpha_max: float = bounded(3.0, gt=0, unit="rad/s^2")
     c_min: float = bounded(0.2, gt=0, max=1.0)
-    v_max: float | None = bounded(None, gt=0, unit="m/s")
-    w_max: float | None = bounded(None, gt=0, unit="rad/s")
-    wheel_v_max: float | None = bounded(None, gt=0, unit="m/s")
-    description: str = ""
 
 
 @dataclass(frozen=True)
-class KanayamaGains:
+class KanayamaGains(_LawLimits):
     """Kanayama et al. 1990 scaled for a 10 Hz loop (controller-notes 3.2): Kx, Ky, Ktheta = 2 sqrt(Ky)."""
 
     kx: float = bounded(1.0, gt=0, unit="1/s")
     ky: float = bounded(6.4, gt=0, unit="1/m^2")
     ktheta: float = bounded(5.06, gt=0, unit="1/m")
-    a_max: float = bounded(1.0, gt=0, unit="m/s^2")
-    alpha_max: float = bounded(3.0, gt=0, unit="rad/s^2")
-    v_max: float | None = bounded(None, gt=0, unit="m/s")
-    w_max: float | None = bounded(None, gt=0, unit="rad/s")
-    wheel_v_max: float | None = bounded(None, gt=0, unit="m/s")
-    description: str = ""
 
 
 Gains = SmcGains | SmcPaperGains | KanayamaGains
