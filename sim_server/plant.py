@@ -286,6 +286,7 @@ class Plant:
                 if estop and sp_v == 0.0 and sp_w == 0.0:
                     estop = False
                 # ---- per-wheel PI in the firmware's nominal geometry, conditional anti-windup
+                # (written out for both wheels: this runs 50x per SIP cycle, a call would cost more)
                 el = (sp_v - l_nom * sp_w) / r_nom - wl
                 er = (sp_v + l_nom * sp_w) / r_nom - wr
                 nil = il + el * h

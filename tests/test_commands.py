@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+from helpers_codec import h, unframe
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -22,19 +23,7 @@ from patrolbot.protocol.commands import (
     two_bytes_value,
     vel2_value,
 )
-from patrolbot.protocol.framing import PacketReader, encode_packet
-
-
-def h(s: str) -> bytes:
-    return bytes.fromhex(s)
-
-
-def unframe(pkt: bytes) -> bytes:
-    r = PacketReader()
-    (body,) = r.feed(pkt)
-    assert r.pending == 0 and r.dropped_bytes == 0
-    return body
-
+from patrolbot.protocol.framing import encode_packet
 
 # (vector #, command, argument, expected bytes, expected decode (argtype, value))
 INT_VECTORS = [

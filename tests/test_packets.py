@@ -5,10 +5,11 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
+from helpers_codec import h, unframe
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from patrolbot.protocol.framing import PacketReader, ProtocolError, encode_packet
+from patrolbot.protocol.framing import ProtocolError, encode_packet
 from patrolbot.protocol.packets import (
     CONFIG_FIELD_NAMES,
     CONFIG_FIELDS,
@@ -23,18 +24,6 @@ from patrolbot.protocol.packets import (
     UnknownPacket,
     decode_server_packet,
 )
-
-
-def h(s: str) -> bytes:
-    return bytes.fromhex(s)
-
-
-def unframe(pkt: bytes) -> bytes:
-    r = PacketReader()
-    (body,) = r.feed(pkt)
-    assert r.pending == 0 and r.dropped_bytes == 0
-    return body
-
 
 V24 = (
     "FA FB 22 02 50 61 74 72 6F 6C 42 6F 74 00 50 69 6F 6E 65 65 72 00 70 61 74 72 6F 6C 62 6F 74 2D"
