@@ -14,9 +14,10 @@ from typing import Protocol
 from urllib.parse import parse_qs, urlsplit
 
 from .errors import LinkError, UnavailableError, UsageError
+from .protocol.commands import HOSTBAUD_RATES
 
 DEFAULT_BAUD = 9600
-BAUD_RATES = (9600, 19200, 38400, 57600, 115200)  # HOSTBAUD index order (spec 3, cmd 50)
+BAUD_RATES = HOSTBAUD_RATES  # the rates a serial link may use, in HOSTBAUD index order
 _PYSERIAL_SCHEMES = ("spy", "rfc2217", "loop", "alt", "hwgrep", "cp2110")
 
 

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import random
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
 from patrolbot.protocol import server as ps
 from patrolbot.protocol.commands import Cmd, encode_command
+from patrolbot.protocol.errors import LocalProtocolError
 from patrolbot.protocol.framing import PacketReader
 
 SYNC0 = bytes.fromhex("fafb03000000")
@@ -182,8 +186,19 @@ def test_send_frames_and_refuses_reset_types():
     body = PacketReader().feed(pkt)
     assert body == [b"\x32" + bytes(19)]
     for t in (0xFE, 0xFF):
-        with pytest.raises(AssertionError):
-            s.send(bytes([t]))
+        with pytest.raises(LocalProtocolError, match="reserved"):
+            s.send(bytes([t, 1, 2]))
+    assert not s.data_to_send()  # nothing was queued either
+
+
+def test_reset_type_check_is_not_an_assert():
+    """`python -O` strips asserts; the reserved-type rule must hold there too."""
+    code = ("from patrolbot.protocol.server import ServerSession\n"
+            "from patrolbot.protocol.errors import LocalProtocolError\n"
+            "try:\n    ServerSession().send(b'\\xff')\nexcept LocalProtocolError:\n    print('refused')\n")
+    out = subprocess.run([sys.executable, "-O", "-c", code], capture_output=True, text=True, timeout=60,
+                         cwd=Path(__file__).resolve().parents[1])
+    assert out.returncode == 0 and out.stdout.strip() == "refused", out.stderr
 
 
 def test_custom_identity_in_sync2_reply():

@@ -18,6 +18,8 @@ MAX_STR_ARG = 199
 MAX_DATA_ARG = 200
 VEL2_DIVISOR = 20
 VEL2_LIMIT = 127  # ARIA clamps to +-128 and 128 then wraps to -128; we stop at 127
+# HOSTBAUD's int argument is an index into this table (spec 3, command 50).
+HOSTBAUD_RATES = (9600, 19200, 38400, 57600, 115200)
 
 
 class Cmd(IntEnum):
@@ -318,3 +320,29 @@ def decode_sim_set_pose(body: bytes) -> tuple[int, int, int]:
     raw = (bytes(body[2:14]) + bytes(12))[:12]
     x, y, th = struct.unpack("<iii", raw)
     return x, y, th
+
+
+# ---- the lockstep extension (docs/architecture.md, "The lockstep convention") ------------------
+
+MAX_STEP_CYCLES = 100  # a SIM_STEP may ask for at most this many cycles beyond the last one run
+_SIM_STEP = struct.Struct("<BBBI")  # command, 2B, length 4, u32 target cycle
+
+
+def sim_step_body(cycle: int) -> bytes:
+    """SIM_STEP to cycle ``cycle``: ``F2 2B 04`` + u32 LE (a string argument of 4 bytes).
+
+    The target is absolute, so a re-sent step is idempotent: the emulator runs the cycles up to
+    ``cycle`` once, and answers a step it has already run by re-sending that cycle's packets.
+    """
+    if not 1 <= cycle <= 0xFFFFFFFF:
+        raise ValueError(f"SIM_STEP target cycle {cycle} is out of range 1..4294967295")
+    return _SIM_STEP.pack(Cmd.SIM_STEP, ARG_STR, 4, cycle)
+
+
+def decode_sim_step(pkt: CommandPacket) -> int | None:
+    """The target cycle of a SIM_STEP, or None if it is not the 4-byte form (an old relative
+    ``SIM_STEP n`` with an int argument, or a malformed one): the emulator ignores those."""
+    if pkt.cmd != Cmd.SIM_STEP or pkt.argtype != ARG_STR or len(pkt.data) != 4:
+        return None
+    cycle: int = struct.unpack("<I", pkt.data)[0]
+    return cycle

@@ -6,16 +6,17 @@ Wire format (spec section 1): ``FA FB N body chk_hi chk_lo`` with ``N = len(body
 
 from __future__ import annotations
 
+from .errors import ProtocolError
+
+__all__ = ["HEADER", "MAX_BODY", "MAX_EMIT_BODY", "MIN_COUNT", "PacketReader", "ProtocolError", "checksum",
+           "encode_packet"]
+
 HEADER = b"\xfa\xfb"
 # N is one byte, so a body can be at most 255 - 2 = 253 bytes (258 bytes on the wire).
 MAX_BODY = 253
 # ARIA, p2os and AMRISim never send more than 200 bytes; we keep to that when we emit.
 MAX_EMIT_BODY = 200
 MIN_COUNT = 3  # a command byte and the two checksum bytes
-
-
-class ProtocolError(ValueError):
-    """A packet or command body that cannot be decoded (or encoded) as ARCOS."""
 
 
 def checksum(body: bytes) -> int:

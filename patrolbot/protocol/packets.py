@@ -9,20 +9,47 @@ they cannot make sense of; the SIP and CONFIG decoders accept short packets the 
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass, fields
+from enum import IntEnum
 from typing import ClassVar, Self
 
 from .framing import ProtocolError
 
-SYNC0_TYPE, SYNC1_TYPE, SYNC2_TYPE = 0x00, 0x01, 0x02
-CONFIG_TYPE = 0x20
-SIP_STOPPED, SIP_MOVING = 0x32, 0x33
-SIMSTAT_TYPE = 0x62
-ENCODER_TYPE = 0x90
-IO_TYPE = 0xF0
-LOCKSTEP_ACK_TYPE = 0xF1
+
+class PacketType(IntEnum):
+    """Every server packet type (the byte after the count) this code sends or reads: the one table.
+
+    Spec sections 2.2 (SYNC replies), 4 (SIP), 5 (CONFIG, ENCODER, IO, SIMSTAT), 1.6 (reset) and
+    the lockstep convention in docs/architecture.md (LOCKSTEP_ACK, STEP_ACK: patrolbot's own).
+    """
+
+    SYNC0 = 0x00
+    SYNC1 = 0x01
+    SYNC2 = 0x02  # name, class, subclass
+    CONFIG = 0x20
+    SIP_STOPPED = 0x32
+    SIP_MOVING = 0x33
+    SIMSTAT = 0x62  # simulator only (MobileSim / AMRISim)
+    ENCODER = 0x90
+    IO = 0xF0
+    LOCKSTEP_ACK = 0xF1  # patrolbot extension: answer to SIM_LOCKSTEP
+    STEP_ACK = 0xF2  # patrolbot extension: ends each lockstep cycle (answer to SIM_STEP)
+    RESET_FE = 0xFE  # "microcontroller reset" to ARIA (spec 1.6): never sent
+    RESET_FF = 0xFF  # the same
+
+
 # Types ARIA reads as "microcontroller reset" and drops the link on (spec 1.6): never send them.
-RESET_TYPES = (0xFE, 0xFF)
+RESET_TYPES = frozenset({PacketType.RESET_FE, PacketType.RESET_FF})
+
+
+def is_sip(ptype: int) -> bool:
+    """Any 0x3X type counts as the cycle's SIP for timing and stale-session purposes (spec 4.1, 9).
+
+    Only SIP_STOPPED / SIP_MOVING decode as `StandardSip` (ARIA's motor handler takes just those).
+    """
+    return 0x30 <= ptype <= 0x3F
+
 
 # SIMSTAT latitude/longitude are i32 degrees x 1e7: AMRISim's code writes "x 10e6" (= 1e7) and
 # ARIA's ArSimUtil reads it the same way; only AMRISim's README says 1e6 (spec 5.6).
@@ -178,7 +205,7 @@ class StandardSip:
 
     @property
     def ptype(self) -> int:
-        return SIP_MOVING if self.moving else SIP_STOPPED
+        return PacketType.SIP_MOVING if self.moving else PacketType.SIP_STOPPED
 
     def encode(self) -> bytes:
         """The SIP body: core, sonar list, then the extension groups that are set."""
@@ -237,7 +264,7 @@ class StandardSip:
         # Complete groups only: a partial group (ARIA would reject it) and trailing bytes are ignored.
         st, absent = _SIP_EXT_BY_LEN[min(n - e, len(_SIP_EXT_BY_LEN) - 1)]
         return cls(
-            x, y, th, lv, rv, batt, stall, control, flags, compass, sonar, ptype == SIP_MOVING,
+            x, y, th, lv, rv, batt, stall, control, flags, compass, sonar, ptype == PacketType.SIP_MOVING,
             *st.unpack_from(body, e), *absent,
         )  # fmt: skip
 
@@ -321,7 +348,7 @@ class ConfigPacket:
     byte 4. ``*_top`` are absolute limits, ``rot_vel_max`` .. ``trans_decel`` the current ones.
     """
 
-    PTYPE: ClassVar[int] = CONFIG_TYPE
+    PTYPE: ClassVar[int] = PacketType.CONFIG
 
     robot_class: str = ""
     subclass: str = ""
@@ -393,7 +420,7 @@ class ConfigPacket:
 
     def encode(self) -> bytes:
         """The complete CONFIG body (every field)."""
-        parts = [bytes((CONFIG_TYPE,))]
+        parts = [bytes((PacketType.CONFIG,))]
         for name, code in _CONFIG_FIELDS:
             value = getattr(self, name)
             if code == "s":
@@ -412,7 +439,7 @@ class ConfigPacket:
     @classmethod
     def decode(cls, body: bytes) -> Self:
         """Decode a CONFIG body; fields missing at the end read as 0 / "" (as in ARIA)."""
-        if not body or body[0] != CONFIG_TYPE:
+        if not body or body[0] != PacketType.CONFIG:
             raise ProtocolError("not a CONFIG packet (type 0x20)")
         body = bytes(body)
         n = len(body)
@@ -442,20 +469,20 @@ _ENCODER = struct.Struct("<Bii")
 class EncoderPacket:
     """ENCODER packet (type 0x90): accumulated left and right encoder ticks, i32 each."""
 
-    PTYPE: ClassVar[int] = ENCODER_TYPE
+    PTYPE: ClassVar[int] = PacketType.ENCODER
 
     left: int
     right: int
 
     def encode(self) -> bytes:
         try:
-            return _ENCODER.pack(ENCODER_TYPE, self.left, self.right)
+            return _ENCODER.pack(PacketType.ENCODER, self.left, self.right)
         except struct.error:
             raise ValueError(f"EncoderPacket: {self.left}, {self.right} do not fit in i32") from None
 
     @classmethod
     def decode(cls, body: bytes) -> Self:
-        if len(body) < _ENCODER.size or body[0] != ENCODER_TYPE:
+        if len(body) < _ENCODER.size or body[0] != PacketType.ENCODER:
             raise ProtocolError(f"not an ENCODER packet (type 0x90, 9 bytes): {bytes(body[:9]).hex()}")
         _, left, right = _ENCODER.unpack_from(body)
         return cls(left, right)
@@ -477,7 +504,7 @@ class SimStat:
     gps_dop x100 (-1 = none); odometry error mm, mm, deg.
     """
 
-    PTYPE: ClassVar[int] = SIMSTAT_TYPE
+    PTYPE: ClassVar[int] = PacketType.SIMSTAT
 
     flags: int = 0
     sim_interval: int = 0
@@ -497,14 +524,14 @@ class SimStat:
 
     def encode(self) -> bytes:
         try:
-            return _SIMSTAT.pack(SIMSTAT_TYPE, *(getattr(self, n) for n in _SIMSTAT_NAMES))
+            return _SIMSTAT.pack(PacketType.SIMSTAT, *(getattr(self, n) for n in _SIMSTAT_NAMES))
         except struct.error:
             raise _field_error(self, _SIMSTAT_NAMES, "IHHH" + "i" * 11, "SimStat") from None
 
     @classmethod
     def decode(cls, body: bytes) -> Self:
         """Decode a SIMSTAT body; a short one (older simulators) reads the missing tail as 0."""
-        if not body or body[0] != SIMSTAT_TYPE:
+        if not body or body[0] != PacketType.SIMSTAT:
             raise ProtocolError("not a SIMSTAT packet (type 0x62)")
         padded = bytes(body[: _SIMSTAT.size]).ljust(_SIMSTAT.size, b"\x00")
         return cls(*_SIMSTAT.unpack(padded)[1:])
@@ -525,30 +552,61 @@ _LOCKSTEP = struct.Struct("<BBI")
 class LockstepAck:
     """Answer to SIM_LOCKSTEP (type 0xF1, patrolbot extension): u8 enabled, u32 sim_time_ms."""
 
-    PTYPE: ClassVar[int] = LOCKSTEP_ACK_TYPE
+    PTYPE: ClassVar[int] = PacketType.LOCKSTEP_ACK
 
     enabled: bool
     sim_time_ms: int
 
     def encode(self) -> bytes:
         try:
-            return _LOCKSTEP.pack(LOCKSTEP_ACK_TYPE, 1 if self.enabled else 0, self.sim_time_ms)
+            return _LOCKSTEP.pack(PacketType.LOCKSTEP_ACK, 1 if self.enabled else 0, self.sim_time_ms)
         except struct.error:
             raise ValueError(f"LockstepAck: sim_time_ms={self.sim_time_ms!r} does not fit in u32") from None
 
     @classmethod
     def decode(cls, body: bytes) -> Self:
-        if len(body) < _LOCKSTEP.size or body[0] != LOCKSTEP_ACK_TYPE:
+        if len(body) < _LOCKSTEP.size or body[0] != PacketType.LOCKSTEP_ACK:
             raise ProtocolError(f"not a LockstepAck (type 0xF1, 6 bytes): {bytes(body[:6]).hex()}")
         _, enabled, t = _LOCKSTEP.unpack_from(body)
         return cls(bool(enabled), t)
+
+
+_STEP_ACK = struct.Struct("<BIB")
+STEP_ACK_REPEAT = 0x01  # StepAck flags bit 0: a cycle run earlier, re-sent (not run again)
+
+
+@dataclass(frozen=True, slots=True)
+class StepAck:
+    """End of one lockstep cycle (type 0xF2, patrolbot extension): u32 cycle, u8 flags.
+
+    Follows the cycle's SIP, ENCODER and SIMSTAT. ``repeat`` (flags bit 0) means the emulator had
+    already run this cycle and is answering a re-sent SIM_STEP with the same packets again.
+    """
+
+    PTYPE: ClassVar[int] = PacketType.STEP_ACK
+
+    cycle: int
+    repeat: bool = False
+
+    def encode(self) -> bytes:
+        try:
+            return _STEP_ACK.pack(PacketType.STEP_ACK, self.cycle, STEP_ACK_REPEAT if self.repeat else 0)
+        except struct.error:
+            raise ValueError(f"StepAck: cycle={self.cycle!r} does not fit in u32") from None
+
+    @classmethod
+    def decode(cls, body: bytes) -> Self:
+        if len(body) < _STEP_ACK.size or body[0] != PacketType.STEP_ACK:
+            raise ProtocolError(f"not a StepAck (type 0xF2, 6 bytes): {bytes(body[:6]).hex()}")
+        _, cycle, flags = _STEP_ACK.unpack_from(body)
+        return cls(cycle, bool(flags & STEP_ACK_REPEAT))
 
 
 @dataclass(frozen=True, slots=True)
 class IoPacket:
     """IO packet (type 0xF0): digital input bytes, digital output bytes, analog values (u16)."""
 
-    PTYPE: ClassVar[int] = IO_TYPE
+    PTYPE: ClassVar[int] = PacketType.IO
 
     digin: tuple[int, ...] = ()
     digout: tuple[int, ...] = ()
@@ -560,7 +618,7 @@ class IoPacket:
         try:
             return b"".join(
                 (
-                    bytes((IO_TYPE, len(self.digin))),
+                    bytes((PacketType.IO, len(self.digin))),
                     bytes(self.digin),
                     bytes((len(self.digout),)),
                     bytes(self.digout),
@@ -575,7 +633,7 @@ class IoPacket:
 
     @classmethod
     def decode(cls, body: bytes) -> Self:
-        if not body or body[0] != IO_TYPE:
+        if not body or body[0] != PacketType.IO:
             raise ProtocolError("not an IO packet (type 0xF0)")
         try:
             off = 1
@@ -614,20 +672,22 @@ class UnknownPacket:
 
 
 ServerPacket = (
-    SyncReply | StandardSip | ConfigPacket | EncoderPacket | SimStat | LockstepAck | IoPacket | UnknownPacket
+    SyncReply | StandardSip | ConfigPacket | EncoderPacket | SimStat | LockstepAck | StepAck | IoPacket
+    | UnknownPacket
 )
 
-_DECODERS = {
-    SYNC0_TYPE: SyncReply.decode,
-    SYNC1_TYPE: SyncReply.decode,
-    SYNC2_TYPE: SyncReply.decode,
-    SIP_STOPPED: StandardSip.decode,
-    SIP_MOVING: StandardSip.decode,
-    CONFIG_TYPE: ConfigPacket.decode,
-    ENCODER_TYPE: EncoderPacket.decode,
-    SIMSTAT_TYPE: SimStat.decode,
-    IO_TYPE: IoPacket.decode,
-    LOCKSTEP_ACK_TYPE: LockstepAck.decode,
+_DECODERS: dict[int, Callable[[bytes], ServerPacket]] = {
+    PacketType.SYNC0: SyncReply.decode,
+    PacketType.SYNC1: SyncReply.decode,
+    PacketType.SYNC2: SyncReply.decode,
+    PacketType.SIP_STOPPED: StandardSip.decode,
+    PacketType.SIP_MOVING: StandardSip.decode,
+    PacketType.CONFIG: ConfigPacket.decode,
+    PacketType.ENCODER: EncoderPacket.decode,
+    PacketType.SIMSTAT: SimStat.decode,
+    PacketType.IO: IoPacket.decode,
+    PacketType.LOCKSTEP_ACK: LockstepAck.decode,
+    PacketType.STEP_ACK: StepAck.decode,
 }
 
 

@@ -11,15 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
-from .commands import CommandPacket, decode_command
+from .commands import Cmd, CommandPacket, decode_command
+from .errors import LocalProtocolError
 from .framing import PacketReader, encode_packet
-from .packets import SyncReply
+from .packets import RESET_TYPES, SyncReply
 
-# SYNC0/1/2 share their numbers with PULSE/OPEN/CLOSE (spec 2.1); the state decides.
-SYNC0, SYNC1, SYNC2 = 0, 1, 2
-PULSE, OPEN, CLOSE = 0, 1, 2
-# Types a client reads as "microcontroller reset" and drops the link on (spec 1.6).
-FORBIDDEN_TYPES = (0xFE, 0xFF)
+# SYNC0/1/2 share their numbers with PULSE/OPEN/CLOSE (spec 2.1): the state decides which it is.
 # Longest packet on the wire (count byte 255 + 3): the reader never holds more pending bytes.
 _MAX_WIRE = 258
 
@@ -94,6 +91,8 @@ class ServerSession:
         subclass: str = "patrolbot-sh",
         watchdog_s: float | None = 2.0,
     ) -> None:
+        self._sync0 = encode_packet(SyncReply(0).encode())
+        self._sync1 = encode_packet(SyncReply(1).encode())
         self._sync2 = SyncReply(2, name, robot_class, subclass).encode()
         self.watchdog_s = watchdog_s  # None or <= 0 disables the watchdog
         self._reader = PacketReader()
@@ -155,35 +154,35 @@ class ServerSession:
         if self.watchdog_expired:
             self.watchdog_expired = False
             self._events.append(WatchdogResumed())
-        if pkt.cmd == CLOSE:
+        if pkt.cmd == Cmd.CLOSE:
             self.state = State.CLOSED
             self._events.append(Closed())
-        elif pkt.cmd == OPEN:
+        elif pkt.cmd == Cmd.OPEN:
             self._events.append(Ignored(pkt))  # already open: a re-OPEN changes nothing
         else:
             self._events.append(CommandReceived(pkt))
 
     def _handle_wait(self, pkt: CommandPacket) -> None:
         cmd, expected = pkt.cmd, self._sync_next
-        if cmd == SYNC0:
+        if cmd == Cmd.SYNC0:
             # SYNC0 always (re)starts the handshake, so a client that restarts is answered.
-            self._out += encode_packet(b"\x00")
+            self._out += self._sync0
             self._sync_next = 1
             self._events.append(SyncStep(0))
-        elif cmd == SYNC1 and expected == 1:
-            self._out += encode_packet(b"\x01")
+        elif cmd == Cmd.SYNC1 and expected == 1:
+            self._out += self._sync1
             self._sync_next = 2
             self._events.append(SyncStep(1))
-        elif cmd == SYNC2 and expected == 2:
+        elif cmd == Cmd.SYNC2 and expected == 2:
             self._out += encode_packet(self._sync2)
             self._sync_next = 3
             self._events.append(SyncStep(2))
-        elif cmd == OPEN and expected == 3:
+        elif cmd == Cmd.OPEN and expected == 3:
             self.state = State.OPEN
             self._sync_next = 0
             self.watchdog_expired = False
             self._events.append(Opened())
-        elif cmd in (SYNC1, SYNC2):
+        elif cmd in (Cmd.SYNC1, Cmd.SYNC2):
             # Out of order (or ARIA's CLOSE/OPEN "dislodge" attempts): restart, say nothing.
             self._sync_next = 0
             self._events.append(SyncError(expected=min(expected, 2), got=cmd))
@@ -224,11 +223,17 @@ class ServerSession:
         return out
 
     def send(self, body: bytes) -> bytes:
-        """Frame one server packet body (type byte + data) for the wire."""
+        """Frame one server packet body (type byte + data) for the wire.
+
+        Raises ValueError for an empty or too long body and `LocalProtocolError` for a reserved type.
+        """
         if not body:
             raise ValueError("empty packet body")
-        # A client reads 0xFE/0xFF as "microcontroller reset" and drops the link (spec 1.6).
-        assert body[0] not in FORBIDDEN_TYPES, f"server packet type {body[0]:#04x} is reserved"
+        if body[0] in RESET_TYPES:
+            # A client reads 0xFE/0xFF as "microcontroller reset" and drops the link (spec 1.6).
+            raise LocalProtocolError(
+                f"server packet type {body[0]:#04x} is reserved: ARIA reads it as a microcontroller "
+                "reset and drops the link (arcos-protocol.md 1.6)")
         return encode_packet(body)
 
     # ---- lifecycle -----------------------------------------------------------------------
