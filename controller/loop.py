@@ -103,6 +103,7 @@ class RunResult:
     resumes: int = 0  # outages (stale state / link loss) the run resumed after
     outage_s: float = 0.0  # wall time lost in those outages
     degraded: bool = False  # True when the run resumed at least once
+    resteps: int = 0  # lockstep: SIM_STEPs re-sent for a late or lost cycle (each answered, never run twice)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -118,6 +119,7 @@ class RunResult:
             "extended": self.extended, "log": self.log,
             "anchor": None if self.anchor is None else list(self.anchor),
             "resumes": self.resumes, "outage_s": self.outage_s, "degraded": self.degraded,
+            "resteps": self.resteps,
         }
 
 
@@ -462,4 +464,5 @@ class TrackingLoop:
             initial_error=tuple(self.cfg.initial_error), settle_s=self.cfg.settle_s, timing=stats,
             interrupted=interrupted, anchor=getattr(self, "anchor_pose", None), trace=self.trace,
             resumes=self.resumes, outage_s=self.outage_s, degraded=self.resumes > 0,
+            resteps=int(getattr(getattr(self.robot, "health", None), "resteps", 0)),
         )

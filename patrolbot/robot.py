@@ -24,8 +24,8 @@ from .errors import ConfigError, LinkError, PatrolbotError, UnavailableError
 from .odometry import EncoderOdometry
 from .params import RobotParams, params_for_subclass
 from .protocol import client as cs
-from .protocol.commands import vel2_value
-from .protocol.packets import EncoderPacket, SimStat, StandardSip
+from .protocol.commands import Cmd, vel2_value
+from .protocol.packets import EncoderPacket, PacketType, SimStat, StandardSip
 from .state import LinkHealth, RateMeter, RobotState, StateDecoder, Truth, truth_from_simstat
 from .transport import RobotAddress, Transport, open_transport, parse_robot
 
@@ -175,6 +175,7 @@ class Robot:
         self._clipped = 0
         self._missed = 0
         self._prev_counters = (0, 0, 0)  # packets, checksum errors, dropped bytes of earlier sessions
+        self._prev_resteps = (0, 0)  # lockstep re-steps and duplicate cycles of earlier sessions
         self._motors_wanted = enable_motors
         self._enable_seq = 0
         self._warn = _RateLimitedWarning()
@@ -254,7 +255,7 @@ class Robot:
             if self._link_state == "closed":
                 raise LinkError(f"not connected to {self.robot}")
             sess = self._session
-            if (self._link_state == "connected" and sess is not None and sess.lockstep
+            if (self._link_state == "connected" and sess is not None and sess.connected and sess.lockstep
                     and sess.steps_outstanding <= 0):
                 sess.step(time.monotonic(), 1)
                 self._flush_quiet()
@@ -279,8 +280,10 @@ class Robot:
     def health(self) -> LinkHealth:
         with self._lock:
             now = time.monotonic()
-            r = self._session.reader if self._session else None
+            sess = self._session
+            r = sess.reader if sess else None
             p0, c0, d0 = self._prev_counters
+            rs0, dc0 = self._prev_resteps
             return LinkHealth(
                 state=self._link_state, sip_rate_hz=self._rate.rate(now),
                 last_sip_age_s=None if self._last_sip_t is None else now - self._last_sip_t,
@@ -289,7 +292,9 @@ class Robot:
                 dropped_bytes=d0 + (r.dropped_bytes if r else 0),
                 reconnects=self._reconnects, refused_commands=self._refused,
                 clipped_commands=self._clipped, missed_states=self._missed,
-                baud=self._session.baud if self._session else None,
+                baud=sess.baud if sess else None,
+                resteps=rs0 + (sess.resteps if sess else 0),
+                duplicate_cycles=dc0 + (sess.duplicate_cycles if sess else 0),
             )
 
     @property
@@ -301,12 +306,12 @@ class Robot:
     def vel(self, mm_s: float) -> bool:
         """Translational velocity (VEL, mm/s), held and re-sent."""
         v = self._clip("vel", mm_s, self._lim().trans_max, "mm/s")
-        return self._do(lambda s, now: s.hold(cs.VEL, _round(v), now), motion=True)
+        return self._do(lambda s, now: s.hold(Cmd.VEL, _round(v), now), motion=True)
 
     def rotvel(self, deg_s: float) -> bool:
         """Rotational velocity (RVEL, deg/s, + ccw), held and re-sent."""
         w = self._clip("rotvel", deg_s, self._lim().rot_max, "deg/s")
-        return self._do(lambda s, now: s.hold(cs.RVEL, _round(w), now), motion=True)
+        return self._do(lambda s, now: s.hold(Cmd.RVEL, _round(w), now), motion=True)
 
     def vel_rotvel(self, mm_s: float, deg_s: float) -> bool:
         """VEL and RVEL together (same cycle)."""
@@ -315,8 +320,8 @@ class Robot:
         w = self._clip("rotvel", deg_s, lim.rot_max, "deg/s")
 
         def go(s: cs.ClientSession, now: float) -> None:
-            s.hold(cs.VEL, _round(v), now)
-            s.hold(cs.RVEL, _round(w), now)
+            s.hold(Cmd.VEL, _round(v), now)
+            s.hold(Cmd.RVEL, _round(w), now)
 
         return self._do(go, motion=True)
 
@@ -328,7 +333,7 @@ class Robot:
         left = self._clip("vel2", left_mm_s, wheel_max, "mm/s")
         right = self._clip("vel2", right_mm_s, wheel_max, "mm/s")
         value = vel2_value(left, right, div)
-        return self._do(lambda s, now: s.hold(cs.VEL2, value, now), motion=True)
+        return self._do(lambda s, now: s.hold(Cmd.VEL2, value, now), motion=True)
 
     def wheel_speeds(self, omega_r: float, omega_l: float) -> bool:
         """Wheel angular speeds (rad/s) -> VEL2 with v = R omega (the paper's (30) read backwards)."""
@@ -339,8 +344,8 @@ class Robot:
         """VEL 0 + RVEL 0 at once (ARIA's stop), then held; motors stay enabled."""
 
         def go(s: cs.ClientSession, now: float) -> None:
-            s.hold(cs.VEL, 0, now, force=True)
-            s.hold(cs.RVEL, 0, now, force=True)
+            s.hold(Cmd.VEL, 0, now, force=True)
+            s.hold(Cmd.RVEL, 0, now, force=True)
 
         return self._do(go, motion=False)
 
@@ -348,10 +353,10 @@ class Robot:
         """Emergency stop at maximum deceleration (ESTOP); held setpoints become 0."""
 
         def go(s: cs.ClientSession, now: float) -> None:
-            s.release(cs.VEL, cs.RVEL, cs.VEL2, cs.ROTATE)
-            s.send(cs.ESTOP, 1, now)
-            s.hold(cs.VEL, 0, now)
-            s.hold(cs.RVEL, 0, now)
+            s.release(Cmd.VEL, Cmd.RVEL, Cmd.VEL2, Cmd.ROTATE)
+            s.send(Cmd.ESTOP, 1, now)
+            s.hold(Cmd.VEL, 0, now)
+            s.hold(Cmd.RVEL, 0, now)
 
         return self._do(go, motion=False)
 
@@ -359,7 +364,7 @@ class Robot:
         """Motor power on/off (ENABLE 1/0)."""
 
         def go(s: cs.ClientSession, now: float) -> None:
-            s.send(cs.ENABLE, 1 if on else 0, now)
+            s.send(Cmd.ENABLE, 1 if on else 0, now)
             self._motors_wanted = on
             self._enable_seq = self._decoder.seq if self._decoder else 0
 
@@ -371,10 +376,10 @@ class Robot:
         lim = self._lim()
         cmds: list[tuple[int, int]] = []
         for val, cmd, sign, top, what in (
-            (trans_mm_s2, cs.SETA, 1, lim.trans_accel_top, "accel"),
-            (decel_mm_s2, cs.SETA, -1, lim.trans_accel_top, "decel"),
-            (rot_deg_s2, cs.SETRA, 1, lim.rot_accel_top, "rot accel"),
-            (rot_decel_deg_s2, cs.SETRA, -1, lim.rot_accel_top, "rot decel"),
+            (trans_mm_s2, Cmd.SETA, 1, lim.trans_accel_top, "accel"),
+            (decel_mm_s2, Cmd.SETA, -1, lim.trans_accel_top, "decel"),
+            (rot_deg_s2, Cmd.SETRA, 1, lim.rot_accel_top, "rot accel"),
+            (rot_decel_deg_s2, Cmd.SETRA, -1, lim.rot_accel_top, "rot decel"),
         ):
             if val is None:
                 continue
@@ -388,10 +393,10 @@ class Robot:
         cmds: list[tuple[int, int]] = []
         if trans_mm_s is not None:
             lim.trans_max = max(1, _round(self._clip("max vel", abs(trans_mm_s), lim.trans_top, "mm/s")))
-            cmds.append((cs.SETV, int(lim.trans_max)))
+            cmds.append((Cmd.SETV, int(lim.trans_max)))
         if rot_deg_s is not None:
             lim.rot_max = max(1, _round(self._clip("max rotvel", abs(rot_deg_s), lim.rot_top, "deg/s")))
-            cmds.append((cs.SETRV, int(lim.rot_max)))
+            cmds.append((Cmd.SETRV, int(lim.rot_max)))
         return self._do(lambda s, now: [s.send(c, a, now) for c, a in cmds], motion=False)
 
     def head(self, deg: float) -> bool:
@@ -399,8 +404,8 @@ class Robot:
         h = _round(math.degrees(math.atan2(math.sin(math.radians(deg)), math.cos(math.radians(deg)))))
 
         def go(s: cs.ClientSession, now: float) -> None:
-            s.release(cs.RVEL, cs.VEL2, cs.ROTATE)
-            s.send(cs.HEAD, h, now)
+            s.release(Cmd.RVEL, Cmd.VEL2, Cmd.ROTATE)
+            s.send(Cmd.HEAD, h, now)
 
         return self._do(go, motion=True)
 
@@ -409,8 +414,8 @@ class Robot:
         d = _round(self._clip("move", mm, MOVE_LIMIT_MM, "mm"))
 
         def go(s: cs.ClientSession, now: float) -> None:
-            s.release(cs.VEL, cs.RVEL, cs.VEL2, cs.ROTATE)
-            s.send(cs.MOVE, d, now)
+            s.release(Cmd.VEL, Cmd.RVEL, Cmd.VEL2, Cmd.ROTATE)
+            s.send(Cmd.MOVE, d, now)
 
         return self._do(go, motion=True)
 
@@ -419,8 +424,8 @@ class Robot:
         w = self._clip("rotate", deg_s, self._lim().rot_max, "deg/s")
 
         def go(s: cs.ClientSession, now: float) -> None:
-            s.release(cs.RVEL, cs.VEL2)
-            s.hold(cs.ROTATE, _round(w), now)
+            s.release(Cmd.RVEL, Cmd.VEL2)
+            s.hold(Cmd.ROTATE, _round(w), now)
 
         return self._do(go, motion=True)
 
@@ -504,6 +509,8 @@ class Robot:
                 r = self._session.reader
                 p0, c0, d0 = self._prev_counters
                 self._prev_counters = (p0 + r.packets, c0 + r.checksum_errors, d0 + r.dropped_bytes)
+                rs0, dc0 = self._prev_resteps
+                self._prev_resteps = (rs0 + self._session.resteps, dc0 + self._session.duplicate_cycles)
             self._transport = transport
             self._session = cs.ClientSession(opts, self._timing)
             self._session.start(time.monotonic())
@@ -695,11 +702,11 @@ class Robot:
                 if not self._extras_after:  # this server sends ENCODER/SIMSTAT before the SIP
                     self._pend_enc, self._pend_truth = self._fresh_enc, self._fresh_truth
                 self._fresh_enc = self._fresh_truth = None
-            elif pt == cs.T_ENCODER:
+            elif pt == PacketType.ENCODER:
                 enc = EncoderPacket.decode(ev.body)
                 self._seen_enc = True
                 self._on_extra("enc", (enc.left, enc.right))
-            elif pt == cs.T_SIMSTAT:
+            elif pt == PacketType.SIMSTAT:
                 self._seen_sim = True
                 self._on_extra("truth", truth_from_simstat(SimStat.decode(ev.body)))
             else:

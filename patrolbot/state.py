@@ -98,6 +98,8 @@ class LinkHealth:
     clipped_commands: int
     missed_states: int  # states dropped because the consumer fell behind the queue
     baud: int | None = None
+    resteps: int = 0  # lockstep: SIM_STEPs re-sent because their cycle was late or lost
+    duplicate_cycles: int = 0  # lockstep: cycles received twice after a re-step (dropped, not run twice)
 
 
 class PoseTracker:

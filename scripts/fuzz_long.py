@@ -78,7 +78,7 @@ def client_case(rng: random.Random, counts: dict) -> None:
         sess.poll(now)
         if sess.connected:
             counts["connected_steps"] += 1
-            if lockstep and sess.steps_outstanding <= 0:
+            if sess.lockstep and sess.steps_outstanding <= 0:  # granted (else step() is refused)
                 sess.step(now, 1)
             if i % 5 == 0:
                 sess.hold(11, rng.randrange(-1500, 1500), now)

@@ -18,18 +18,14 @@ from dataclasses import dataclass, replace
 
 from patrolbot.params import RobotParams
 from patrolbot.protocol import server as ps
-from patrolbot.protocol.commands import CommandPacket
-from patrolbot.protocol.packets import LockstepAck
+from patrolbot.protocol.commands import MAX_STEP_CYCLES, Cmd, CommandPacket, decode_sim_step
+from patrolbot.protocol.packets import LockstepAck, StepAck
 
 from .clock import VirtualClock
 from .firmware import Firmware
 
 log = logging.getLogger(__name__)
 
-# The lockstep extension (docs/architecture.md): numbers outside ARIA/AMRISim/p2os.
-SIM_LOCKSTEP = 241
-SIM_STEP = 242
-MAX_STEPS = 100
 # Catch up at most this many missed SIP cycles at once (a stalled thread must not burst).
 MAX_CATCHUP_CYCLES = 5
 
@@ -38,7 +34,9 @@ MAX_CATCHUP_CYCLES = 5
 class EmulatorStats:
     sessions: int = 0
     sips_sent: int = 0
-    steps: int = 0
+    steps: int = 0  # lockstep cycles run
+    step_repeats: int = 0  # re-sent SIM_STEPs answered by sending their cycle again (not run again)
+    steps_refused: int = 0  # SIM_STEPs ignored in lockstep: old relative form, target out of range
     watchdog_expiries: int = 0
     sync_errors: int = 0
     ignored_packets: int = 0
@@ -77,6 +75,8 @@ class RobotEmulator:
         self._next_sip: float | None = None
         self._out = bytearray()
         self._vt = 0.0  # last virtual time the firmware was advanced to
+        self.lockstep_cycle = 0  # the last lockstep cycle run (0 = none since lockstep began)
+        self._last_cycle: list[bytes] = []  # that cycle's packet bodies, StepAck excluded
 
     # ---- sessions --------------------------------------------------------------------------
 
@@ -232,12 +232,11 @@ class RobotEmulator:
                 self.stats.ignored_packets += 1
 
     def _command(self, pkt: CommandPacket, real_now: float) -> None:
-        if pkt.cmd == SIM_LOCKSTEP:
+        if pkt.cmd == Cmd.SIM_LOCKSTEP:
             self._lockstep_request(bool(pkt.value), real_now)
-        elif pkt.cmd == SIM_STEP:
+        elif pkt.cmd == Cmd.SIM_STEP:
             if self.clock.lockstep:  # a stray STEP in real time means nothing
-                n = pkt.value or 1
-                self._step(max(1, min(MAX_STEPS, n)), real_now)
+                self._step_to(decode_sim_step(pkt), real_now)
         else:
             for body in self.firmware.handle_command(pkt, self._vt):
                 self._send(body)
@@ -248,6 +247,8 @@ class RobotEmulator:
             self.clock.freeze(real_now)
             if entering:
                 self._align_for_lockstep()
+                self.lockstep_cycle = 0
+                self._last_cycle = []
         else:
             self._leave_lockstep(real_now)
         self._send(LockstepAck(enabled=self.clock.lockstep, sim_time_ms=self._ms()).encode())
@@ -269,8 +270,25 @@ class RobotEmulator:
             if self._next_sip is not None:
                 self._next_sip = self.clock.now(real_now) + self.sip_cycle_s
 
+    def _step_to(self, target: int | None, real_now: float) -> None:
+        """Lockstep SIM_STEP to cycle `target`: run the cycles up to it once; a step to the cycle
+        just run (a client re-sending a step whose packets it did not get in time) re-sends that
+        cycle's packets without running it again. Anything else is ignored and counted."""
+        last = self.lockstep_cycle
+        if target is not None and last < target <= last + MAX_STEP_CYCLES:
+            self._step(target - last, real_now)
+        elif target is not None and target == last and self._last_cycle:
+            for body in self._last_cycle:
+                self._send(body)
+            self._send(StepAck(last, repeat=True).encode())
+            self.stats.step_repeats += 1
+        else:
+            self.stats.steps_refused += 1
+            log.debug("%s: SIM_STEP to %s ignored (last cycle %d)", self.robot_id, target, last)
+
     def _step(self, n: int, real_now: float) -> None:
-        """Lockstep: advance n SIP cycles; after each, send what real time would have sent."""
+        """Lockstep: advance n SIP cycles; after each, send what real time would have sent and
+        the cycle's StepAck."""
         for _ in range(n):
             if not self.session.is_open:
                 break
@@ -281,27 +299,33 @@ class RobotEmulator:
                 if self.session.check_watchdog(t):
                     self._process(real_now)
             self._advance_to(target)
-            self._emit_cycle(target)
+            self._last_cycle = self._emit_cycle(target)
+            self.lockstep_cycle += 1
+            self._send(StepAck(self.lockstep_cycle).encode())
             self.stats.steps += 1
         if self._next_sip is not None:
             self._next_sip = self._vt + self.sip_cycle_s
 
-    def _emit_cycle(self, vt: float) -> None:
-        """The SIP, then ENCODER and SIMSTAT if those streams are on (contract order)."""
+    def _emit_cycle(self, vt: float) -> list[bytes]:
+        """The SIP, then ENCODER and SIMSTAT if those streams are on (contract order); returns
+        the bodies sent."""
         if not self.session.is_open:
-            return
+            return []
         sip = self.firmware.sip()
         if sip.uctime is None:
             # Robot time in every clock mode, so a client can stamp state in robot time.
             sip = replace(sip, uctime=int(round(vt * 1e6)) & 0xFFFFFFFF)
-        self._send(sip.encode())
+        bodies = [sip.encode()]
         self.stats.sips_sent += 1
         enc = self.firmware.encoder_packet()
         if enc is not None:
-            self._send(enc.encode())
+            bodies.append(enc.encode())
         stat = self.firmware.simstat()
         if stat is not None:
-            self._send(stat.encode())
+            bodies.append(stat.encode())
+        for body in bodies:
+            self._send(body)
+        return bodies
 
     def _send(self, body: bytes) -> None:
         self._out += self.session.send(body)

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import serial
 
-from patrolbot.protocol.commands import Cmd, encode_command, vel2_value
-from patrolbot.protocol.framing import PacketReader
+from patrolbot.protocol.commands import Cmd, encode_command, sim_step_body, vel2_value
+from patrolbot.protocol.framing import PacketReader, encode_packet
 from patrolbot.protocol.packets import (
     ConfigPacket,
     LockstepAck,
@@ -37,6 +37,7 @@ class MinimalClient:
     reader: PacketReader = field(default_factory=PacketReader)
     backlog: list = field(default_factory=list)  # decoded packets received but not consumed
     identity: SyncReply | None = None
+    cycle: int = 0  # lockstep: the last cycle number asked for
 
     # ---- connecting ----------------------------------------------------------------------
 
@@ -202,11 +203,19 @@ class MinimalClient:
 
     def lockstep(self, on: bool = True, timeout: float = 2.0) -> LockstepAck:
         self.send(Cmd.SIM_LOCKSTEP, 1 if on else 0)
-        return self.wait_for(LockstepAck, timeout)
+        ack = self.wait_for(LockstepAck, timeout)
+        self.cycle = 0  # cycles are numbered from 1 after each switch into lockstep
+        return ack
+
+    def send_step(self, n: int = 1) -> int:
+        """SIM_STEP to the cycle n after the last one asked for; returns that cycle number."""
+        self.cycle += n
+        self.write(encode_packet(sim_step_body(self.cycle)))
+        return self.cycle
 
     def step(self, n: int = 1, timeout: float = 2.0) -> list[StandardSip]:
-        """SIM_STEP n and the n SIPs it produces (other packets stay out of the way)."""
-        self.send(Cmd.SIM_STEP, n)
+        """SIM_STEP n cycles on and the n SIPs it produces (other packets stay out of the way)."""
+        self.send_step(n)
         return [self.wait_for(StandardSip, timeout) for _ in range(n)]
 
     def disconnect(self) -> None:

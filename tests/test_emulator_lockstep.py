@@ -9,8 +9,9 @@ import pytest
 from minimal_client import MinimalClient, odometry_mm, speed_mm_s
 
 from patrolbot.params import load_robot_params
-from patrolbot.protocol.commands import Cmd
-from patrolbot.protocol.packets import EncoderPacket, LockstepAck, StandardSip
+from patrolbot.protocol.commands import Cmd, decode_command, decode_sim_step, encode_command, sim_step_body
+from patrolbot.protocol.framing import encode_packet
+from patrolbot.protocol.packets import EncoderPacket, LockstepAck, StandardSip, StepAck
 from sim_server.clock import ClockMode, VirtualClock
 from sim_server.scenario import load_scenario
 from sim_server.server import EmulatorServer
@@ -109,13 +110,14 @@ def test_encoder_stream_follows_each_stepped_sip(server):
         assert c.lockstep(True).enabled
         c.send(Cmd.ENCODER, 2)
         c.drain(0.25)
-        c.send(Cmd.SIM_STEP, 3)
+        c.send_step(3)
         pkts = []
         deadline = time.monotonic() + 3
-        while len(pkts) < 6 and time.monotonic() < deadline:
+        while len(pkts) < 9 and time.monotonic() < deadline:
             pkts.append(c.next_packet(1.0))
         kinds = [type(p) for p in pkts]
-        assert kinds == [StandardSip, EncoderPacket] * 3
+        assert kinds == [StandardSip, EncoderPacket, StepAck] * 3  # each cycle ends with its StepAck
+        assert [p.cycle for p in pkts[2::3]] == [1, 2, 3] and not any(p.repeat for p in pkts[2::3])
 
 
 def test_stock_client_on_a_lockstep_server_gets_real_time(server):
@@ -177,3 +179,56 @@ def _wait(pred, timeout: float = 2.0) -> bool:
             return True
         time.sleep(0.02)
     return pred()
+
+
+def test_a_repeated_step_resends_its_cycle_and_does_not_advance(server):
+    """The same SIM_STEP twice (a client whose SIP was late re-sends it): the second is answered
+    with the packets of that cycle again, flagged as a repeat; the robot does not move on."""
+    emu = server.robot(0)
+    with MinimalClient.endpoint(server.endpoints[0]) as c:
+        c.connect()
+        assert c.lockstep(True).enabled
+        c.drain(0.25)
+        c.send(Cmd.VEL, 300)
+        first = c.step(5)
+        assert c.wait_for(StepAck) == StepAck(5)
+        c.write(encode_packet(sim_step_body(5)))  # the same target again
+        again = c.wait_for(StandardSip)
+        assert c.next_packet() == StepAck(5, repeat=True)
+        assert again == first[-1]  # the same SIP: same robot time, same pose
+        assert (emu.lockstep_cycle, emu.stats.steps, emu.stats.step_repeats) == (5, 5, 1)
+        (nxt,) = c.step()
+        assert (nxt.uctime - first[-1].uctime) & 0xFFFFFFFF == 100_000  # one cycle later, not two
+        assert emu.lockstep_cycle == 6 and emu.stats.steps == 6
+
+
+def test_steps_that_are_not_a_next_target_are_ignored(server):
+    """The old relative form (int argument), a target behind the last cycle and one more than 100
+    cycles ahead run nothing; the emulator counts them and stays where it was."""
+    emu = server.robot(0)
+    with MinimalClient.endpoint(server.endpoints[0]) as c:
+        c.connect()
+        assert c.lockstep(True).enabled
+        c.drain(0.25)
+        c.step(3)
+        c.drain(0.1)
+        for bad in (encode_command(Cmd.SIM_STEP, 2), encode_command(Cmd.SIM_STEP),
+                    encode_packet(sim_step_body(2)), encode_packet(sim_step_body(3 + 101))):
+            c.write(bad)
+        assert not [p for p in c.collect(0.3) if isinstance(p, StandardSip | StepAck)]
+        assert emu.lockstep_cycle == 3 and emu.stats.steps_refused == 4
+        assert len(c.step(100)) == 100  # 100 ahead is the limit, and allowed
+        assert emu.lockstep_cycle == 103
+
+
+def test_step_wire_format_is_the_documented_bytes():
+    """docs/architecture.md shows these bytes (checksums worked by hand: F22B+0401+0000, odd 00
+    -> F62C; F22B+0404+0302, odd 01 -> F930; F201+0000+0000 -> F201; F201+0000+0001 -> F202)."""
+    assert encode_packet(sim_step_body(1)) == bytes.fromhex("fafb09f22b0401000000f62c")
+    assert encode_packet(sim_step_body(0x01020304)) == bytes.fromhex("fafb09f22b0404030201f930")
+    assert encode_packet(StepAck(1).encode()) == bytes.fromhex("fafb08f20100000000f201")
+    assert encode_packet(StepAck(1, repeat=True).encode()) == bytes.fromhex("fafb08f20100000001f202")
+    assert encode_command(Cmd.SIM_LOCKSTEP, 1) == bytes.fromhex("fafb06f13b0100f23b")  # F13B+0100
+    assert encode_packet(LockstepAck(True, 200).encode()) == bytes.fromhex("fafb08f101c8000000b901")
+    assert decode_sim_step(decode_command(sim_step_body(7))) == 7
+    assert decode_sim_step(decode_command(encode_command(Cmd.SIM_STEP, 7)[3:-2])) is None  # old form

@@ -378,7 +378,65 @@ def test_a_lost_sip_in_lockstep_is_re_stepped_not_a_lost_link():
         emu.feed(sess.data_to_send(), now)
         sess.receive_data(emu.poll(now), now)
     assert sess.resteps == 1 and sess.connected and sess.steps_outstanding == 0
-    assert emu.stats.steps >= 2
+    # The re-step asked for the same cycle: the emulator re-sent it and did not run another.
+    assert emu.stats.steps == 1 and emu.stats.step_repeats == 1
+    assert sess.cycle_received == emu.lockstep_cycle == 1
+
+
+def test_a_host_stall_re_steps_and_the_emulator_does_not_run_an_extra_cycle():
+    """The SIP arrives, but the host reads it only after the re-step timer fired: the re-sent
+    SIM_STEP names the same cycle, the emulator sends that cycle again instead of running another,
+    and the client hands out the cycle once."""
+    from patrolbot.protocol import client as cs
+
+    sess, emu, _ = _client_to_lockstep(ack=True)
+    while sess.next_event() is not None:
+        pass
+    now = 5.0
+    sess.step(now, 1)
+    emu.feed(sess.data_to_send(), now)
+    late = emu.poll(now)  # on its way, unread
+    now += 0.15
+    sess.poll(now)  # the host wakes up: timers first, the cycle looks lost
+    assert sess.resteps == 1
+    emu.feed(sess.data_to_send(), now)
+    again = emu.poll(now)
+    assert again == late[:-3] + again[-3:] and again != late  # the same packets, the StepAck says "repeat"
+    sess.receive_data(late + again, now)
+    sips = [e for e in iter(sess.next_event, None) if isinstance(e, cs.PacketReceived) and cs.is_sip(e.ptype)]
+    assert len(sips) == 1 and sess.duplicate_cycles == 1 and sess.steps_outstanding == 0
+    assert emu.stats.steps == 1 and emu.stats.step_repeats == 1
+    assert emu.lockstep_cycle == sess.cycle_received == 1
+    t1 = emu.virtual_time(now)
+    sess.step(now, 1)
+    emu.feed(sess.data_to_send(), now)
+    sess.receive_data(emu.poll(now), now)
+    assert emu.lockstep_cycle == sess.cycle_received == 2
+    assert emu.virtual_time(now) - t1 == pytest.approx(0.1)  # one cycle on, not two
+
+
+def test_lockstep_fig5_under_sip_loss_re_steps_without_extra_cycles():
+    """10 % of the emulator's packets lost: every lost SIP or StepAck is re-stepped, each re-step is
+    answered by the same cycle again, and the emulator ran exactly the cycles the client received."""
+    server = _server("fault-loss", allow_lockstep=True)
+    try:
+        robot = Robot(_url(server), lockstep=True, connect_timeout_s=5.0)
+        try:
+            res = run_tracking(robot, "fig5")
+            h, sess = robot.health, robot._session
+        finally:
+            robot.close()
+        emu, link = server.robot(0), server.endpoint(0).link
+    finally:
+        server.stop()
+    assert res.lockstep and not res.aborted, res.reason
+    assert link.stats.lost_packets >= 50
+    assert res.resteps == h.resteps >= 20 and res.as_dict()["resteps"] == res.resteps
+    # Nothing but the server's packets is lost, so every re-step names a cycle already run.
+    assert emu.stats.step_repeats == h.resteps and emu.stats.steps_refused == 0
+    assert emu.stats.steps == emu.lockstep_cycle == sess.cycle_received == sess.cycle_requested == h.sips
+    assert res.cycles == 356  # no cycle lost, none run twice
+    assert all(versus_bar(res.metrics, 1.0).values()), res.metrics
 
 
 class CorruptSyncReplies(FaultLink):

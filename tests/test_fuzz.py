@@ -16,7 +16,7 @@ from patrolbot.protocol import client as cs
 from patrolbot.protocol import server as ps
 from patrolbot.protocol.commands import encode_command
 from patrolbot.protocol.framing import PacketReader, encode_packet
-from patrolbot.protocol.packets import LockstepAck, SyncReply
+from patrolbot.protocol.packets import LockstepAck, StepAck, SyncReply
 from sim_server.emulator import RobotEmulator
 from sim_server.firmware import Firmware
 
@@ -26,9 +26,8 @@ SERVER_PACKETS = [
     SyncReply(0).encode(), SyncReply(1).encode(),
     SyncReply(2, "PatrolBot", "Pioneer", "patrolbot-sh").encode(),
     _FW.sip().encode(), _FW.config_packet().encode(), LockstepAck(enabled=True, sim_time_ms=5).encode(),
+    StepAck(1).encode(), StepAck(7, repeat=True).encode(),
 ]
-CLIENT_STATES = {"idle", "drain", "pause", "sync", "stale", "pre_open", "config", "baud", "lockstep",
-                 "connected", "lost", "closing", "closed", "failed"}
 
 HANDSHAKE = [encode_packet(b) for b in SERVER_PACKETS[:3]] + [encode_packet(SERVER_PACKETS[4]),
                                                            encode_packet(SERVER_PACKETS[5])]
@@ -101,7 +100,7 @@ def test_client_session_against_the_emulator_over_a_damaging_link(data, lockstep
         now += data.draw(st.sampled_from([0.0, 0.02, 0.05, 0.1, 0.1, 0.1, 0.25, 0.6]), label="gap")
         sess.poll(now)
         if sess.connected:
-            if lockstep and sess.steps_outstanding <= 0:
+            if sess.lockstep and sess.steps_outstanding <= 0:  # granted (else step() is refused)
                 sess.step(now, 1)
             if i % 4 == 0:
                 sess.hold(11, data.draw(st.integers(-2000, 2000), label="vel"), now)  # VEL, held
@@ -126,7 +125,7 @@ def test_client_session_against_the_emulator_over_a_damaging_link(data, lockstep
                     fed_client += len(chunk)
         while (ev := sess.next_event()) is not None:
             assert isinstance(ev, cs.Event.__args__)  # type: ignore[attr-defined]
-        assert sess.state in CLIENT_STATES
+        assert isinstance(sess.state, cs.ClientState)
         states.add(sess.state)
         x, y, th = emu.truth()
         assert all(v == v and abs(v) < 1e6 for v in (x, y, th))

@@ -15,7 +15,7 @@ from aria_capture import require_capture
 
 from patrolbot.errors import ConfigError, LinkError, UnavailableError
 from patrolbot.protocol import client as cs
-from patrolbot.protocol.commands import decode_command, encode_command
+from patrolbot.protocol.commands import Cmd, decode_command, encode_command
 from patrolbot.protocol.framing import PacketReader, encode_packet
 from patrolbot.protocol.packets import StandardSip, SyncReply
 from patrolbot.robot import Robot
@@ -86,9 +86,9 @@ class ScriptedServer:
                     else:
                         if c.cmd == 2:  # CLOSE
                             is_open = False
-                        elif c.cmd == cs.CONFIG and self.config is not None:
+                        elif c.cmd == Cmd.CONFIG and self.config is not None:
                             conn.sendall(self.config)
-                        elif c.cmd == cs.ENABLE:
+                        elif c.cmd == Cmd.ENABLE:
                             motors = bool(c.value)
                 now = time.monotonic()
                 if is_open and now >= next_sip:
@@ -139,10 +139,10 @@ def test_connect_to_capture_replies_and_state_once_per_sip(server):
         assert all(0.05 < g < 0.2 for g in gaps)
         assert states[-1].battery_v == 13.0 and states[-1].stale is False
         assert robot.health.sip_rate_hz == pytest.approx(10, rel=0.3)
-    wait_for(lambda: server.commands()[-1] == (cs.CLOSE, 1))
+    wait_for(lambda: server.commands()[-1] == (Cmd.CLOSE, 1))
     cmds = server.commands()
-    assert cmds[:6] == [(0, None), (1, None), (2, None), (1, 1), (cs.CONFIG, 1), (cs.ENABLE, 1)]
-    assert cmds[-3:] == [(cs.RVEL, 0), (cs.ENABLE, 0), (cs.CLOSE, 1)]
+    assert cmds[:6] == [(0, None), (1, None), (2, None), (1, 1), (Cmd.CONFIG, 1), (Cmd.ENABLE, 1)]
+    assert cmds[-3:] == [(Cmd.RVEL, 0), (Cmd.ENABLE, 0), (Cmd.CLOSE, 1)]
 
 
 def test_vel2_sign_and_packing_on_the_wire(server):
@@ -171,8 +171,8 @@ def test_limits_clip_with_warning_and_held_resend(server, caplog):
         t0 = time.monotonic()
         while time.monotonic() - t0 < 1.15:
             robot.next_state()
-        vels = [(t, p) for t, p in server.received[n:] if p[3] == cs.VEL]
-        assert vels[0][1] == encode_command(cs.VEL, 1000)
+        vels = [(t, p) for t, p in server.received[n:] if p[3] == Cmd.VEL]
+        assert vels[0][1] == encode_command(Cmd.VEL, 1000)
         assert len(vels) >= 3 and all(0.45 < b[0] - a[0] < 0.6 for a, b in zip(vels, vels[1:]))
         assert robot.health.clipped_commands == 1
         assert any("clipped to 1000" in r.getMessage() for r in caplog.records)
@@ -186,7 +186,7 @@ def test_motion_refused_while_motors_disabled(server, caplog):
         assert robot.vel(200) is False
         assert robot.health.refused_commands == 1
         assert any("motors are disabled" in r.getMessage() for r in caplog.records)
-        assert not [p for _, p in server.received[n:] if p[3] == cs.VEL]
+        assert not [p for _, p in server.received[n:] if p[3] == Cmd.VEL]
         assert robot.enable(True)
         assert robot.vel(200) is True
 
@@ -198,9 +198,9 @@ def test_stale_open_server_is_closed_then_synced(capture_b):
         with Robot(srv.url, encoder=False) as robot:
             assert robot.info.subclass == "patrolbot-sh"
             assert time.monotonic() - t0 < 3.0
-        wait_for(lambda: srv.commands()[-1] == (cs.CLOSE, 1))
+        wait_for(lambda: srv.commands()[-1] == (Cmd.CLOSE, 1))
         cmds = srv.commands()
-        first_close = cmds.index((cs.CLOSE, 1))
+        first_close = cmds.index((Cmd.CLOSE, 1))
         assert cmds[0] == (0, None) and first_close < cmds.index((2, None))
     finally:
         srv.close()
@@ -213,8 +213,8 @@ def test_unknown_subclass_is_config_error_with_clean_close(capture_b):
     try:
         with pytest.raises(ConfigError, match="box-sh"):
             Robot(srv.url).connect()
-        wait_for(lambda: srv.commands()[-1] == (cs.CLOSE, 1))
-        assert srv.commands()[-1] == (cs.CLOSE, 1)
+        wait_for(lambda: srv.commands()[-1] == (Cmd.CLOSE, 1))
+        assert srv.commands()[-1] == (Cmd.CLOSE, 1)
     finally:
         srv.close()
 
@@ -227,7 +227,7 @@ def test_commands_while_disconnected_raise_and_are_not_queued(server):
         robot.next_state(timeout=0.1)
     robot.connect()
     robot.close()
-    wait_for(lambda: server.commands()[-1] == (cs.CLOSE, 1))
+    wait_for(lambda: server.commands()[-1] == (Cmd.CLOSE, 1))
     n = len(server.received)
     with pytest.raises(LinkError):
         robot.vel(100)
