@@ -116,8 +116,8 @@ def test_handshake_against_aria_capture_session_b_replies():
     replies = [ln.raw for ln in conn if ln.direction == "S>C"]
     h = Harness(cs.ClientSession(cs.SessionOptions(request_encoder=False, enable_motors=False)))
     h.s.start(h.now)
-    queue = [r for r in replies if r[3] not in (0x32, 0x33)]
-    sips = [r for r in replies if r[3] in (0x32, 0x33)]
+    queue = [r for r in replies if not cs.is_sip(r[3])]
+    sips = [r for r in replies if cs.is_sip(r[3])]
     assert sips
     for _ in range(300):
         h.advance(0.01)

@@ -17,7 +17,7 @@ from patrolbot.errors import ConfigError, LinkError, UnavailableError
 from patrolbot.protocol import client as cs
 from patrolbot.protocol.commands import Cmd, decode_command, encode_command
 from patrolbot.protocol.framing import PacketReader, encode_packet
-from patrolbot.protocol.packets import StandardSip, SyncReply
+from patrolbot.protocol.packets import PacketType, StandardSip, SyncReply, is_sip
 from patrolbot.robot import Robot
 
 
@@ -114,9 +114,9 @@ def wait_for(pred, timeout: float = 2.0) -> None:
 def capture_b():
     conn = require_capture()["B"][0]
     replies = [ln.raw for ln in conn if ln.direction == "S>C"]
-    sync2 = next(r for r in replies if r[3] == 0x02)
-    config = next(r for r in replies if r[3] == 0x20)
-    sip = next(r for r in replies if r[3] in (0x32, 0x33))
+    sync2 = next(r for r in replies if r[3] == PacketType.SYNC2)
+    config = next(r for r in replies if r[3] == PacketType.CONFIG)
+    sip = next(r for r in replies if is_sip(r[3]))
     return sync2, config, sip
 
 
