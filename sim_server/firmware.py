@@ -242,7 +242,8 @@ class Firmware:
         elif c == Cmd.SONAR:
             self.sonar_enabled = bool(v)
         elif c == Cmd.SIM_SET_POSE:
-            x, y, th = decode_sim_set_pose(bytes((c, pkt.argtype or 0)) + pkt.data)
+            # The whole body: its type byte is ignored whatever it is (spec 3), a 2B one included.
+            x, y, th = decode_sim_set_pose(pkt.body or bytes((c, pkt.argtype or 0)) + pkt.data)
             p.set_truth(x / 1000.0, y / 1000.0, math.radians(th))
         elif c == Cmd.SIM_RESET:
             self._sim_reset()

@@ -331,6 +331,17 @@ def test_encoder_stream_modes(params):
     assert b.fw.encoder_packet() is None
 
 
+def test_set_pose_ignores_its_type_byte_even_when_it_reads_as_a_string(params):
+    """Spec 3: one ignored type byte, then three i32. With 2B there the generic decoder reads a
+    length byte; the pose must still come from the 12 bytes after the type byte (fuzz find)."""
+    for type_byte in (0x00, 0x2B, 0x3B):
+        b = Bench(params)
+        body = bytearray(sim_set_pose_body(4, 60, -90))
+        body[1] = type_byte
+        b.raw(bytes(body))
+        assert b.fw.truth == pytest.approx((0.004, 0.060, math.radians(-90))), hex(type_byte)
+
+
 def test_simstat_modes_and_set_pose(params):
     b = Bench(params)
     assert b.fw.simstat() is None

@@ -178,7 +178,8 @@ def test_emulator_with_firmware_survives_any_command_stream(items, cuts, gaps):
         emu.feed(chunk, now)
         out.feed(emu.poll(now))
         x, y, th = emu.truth()
-        assert all(v == v and abs(v) < 1e6 for v in (x, y, th))  # finite, bounded
+        # finite, and no farther than SIM_SET_POSE can put it (i32 mm: +-2147 km)
+        assert all(v == v and abs(v) < 2.2e6 for v in (x, y, th))
     out.feed(emu.poll(now + 1.0))
     assert out.dropped_bytes == 0 and out.pending == 0
     s = emu.session

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import IntEnum
 
 from .framing import ProtocolError, encode_packet
@@ -218,12 +218,14 @@ class CommandPacket:
     ``argtype`` is the byte after the command (None if absent). ``value`` is the signed int of a
     ``3B``/``1B`` argument (0 if the type byte came without value bytes), else None. ``data`` is
     the string of a ``2B`` argument (by its length byte) or the raw bytes after any other type byte.
+    ``body`` is the whole body as received (not compared), for commands with their own layout.
     """
 
     cmd: int
     argtype: int | None = None
     value: int | None = None
     data: bytes = b""
+    body: bytes = field(default=b"", compare=False, repr=False)
 
     @property
     def int_value(self) -> int:
@@ -255,20 +257,20 @@ def decode_command(body: bytes) -> CommandPacket:
         raise ProtocolError("empty command packet (no command byte)")
     cmd = body[0]
     if len(body) == 1:
-        return CommandPacket(cmd)
+        return CommandPacket(cmd, body=bytes(body))
     argtype = body[1]
     rest = body[2:]
     if argtype == ARG_INT or argtype == ARG_NINT:
         # Tolerate a type byte with no or one value byte (p2os sends SETO as 07 3B).
         mag = rest[0] | (rest[1] << 8) if len(rest) >= 2 else (rest[0] if rest else 0)
         value = mag if argtype == ARG_INT else -mag
-        return CommandPacket(cmd, argtype, value, bytes(rest))
+        return CommandPacket(cmd, argtype, value, bytes(rest), bytes(body))
     if argtype == ARG_STR:
         if not rest:
-            return CommandPacket(cmd, argtype, None, b"")
+            return CommandPacket(cmd, argtype, None, b"", bytes(body))
         n = rest[0]
-        return CommandPacket(cmd, argtype, None, bytes(rest[1 : 1 + n]))
-    return CommandPacket(cmd, argtype, None, bytes(rest))
+        return CommandPacket(cmd, argtype, None, bytes(rest[1 : 1 + n]), bytes(body))
+    return CommandPacket(cmd, argtype, None, bytes(rest), bytes(body))
 
 
 def two_bytes_value(hi: int, lo: int) -> int:
