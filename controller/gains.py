@@ -91,7 +91,7 @@ def load_gains(law: str, name_or_path: str | Path | None = None, ts: float = TS_
         raise ConfigError(f"unknown controller {law!r}: known are {', '.join(LAW_GAINS)}")
     cls, default = LAW_GAINS[law]
     path = resolve_config("controllers", name_or_path or default)
-    gains = build(cls, load_yaml(path), str(path))
+    gains: Any = build(cls, load_yaml(path), str(path))
     check_gains(gains, ts, str(path))
     return gains
 

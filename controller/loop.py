@@ -20,7 +20,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 from patrolbot.errors import ConfigError, LinkError, UnavailableError
 
@@ -149,7 +149,7 @@ class TrackingLoop:
         self.cfg.check()
         self.bus = bus
         self.on_cycle = on_cycle
-        self.controller_name = controller_name or getattr(law, "name", type(law).__name__)
+        self.controller_name: str = controller_name or str(getattr(law, "name", type(law).__name__))
         info = getattr(robot, "info", None)
         self.lockstep = bool(getattr(info, "lockstep", False))
         params = getattr(robot, "params", None)
@@ -414,7 +414,7 @@ class TrackingLoop:
             t_ns, r, out, wheel_radius=self.wheel_radius, period_s=timing.period_s,
             late=self.monitor.late, missed=self.monitor.missed, sip_to_command_s=latency)
         if truth is not None:
-            items += ad.truth_payload(t_ns, st.robot_time, truth[:3], truth[3], truth[4])
+            items += ad.truth_payload(t_ns, st.robot_time, (truth[0], truth[1], truth[2]), truth[3], truth[4])
         ad.publish_all(self.bus, items, t_ns)
 
     def _publish_info(self) -> None:
@@ -461,7 +461,8 @@ class TrackingLoop:
             trajectory=ref.name, robot=getattr(self.robot, "robot", ""),
             robot_id=getattr(info, "robot_id", None), lockstep=self.lockstep,
             pose_source=self.cfg.pose_source, command=self.cfg.command,
-            initial_error=tuple(self.cfg.initial_error), settle_s=self.cfg.settle_s, timing=stats,
+            initial_error=cast(tuple[float, float, float], tuple(self.cfg.initial_error)),
+            settle_s=self.cfg.settle_s, timing=stats,
             interrupted=interrupted, anchor=getattr(self, "anchor_pose", None), trace=self.trace,
             resumes=self.resumes, outage_s=self.outage_s, degraded=self.resumes > 0,
             resteps=int(getattr(getattr(self.robot, "health", None), "resteps", 0)),

@@ -12,7 +12,7 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from patrolbot.errors import ConfigError, UsageError
 
@@ -86,7 +86,9 @@ def run_tracking(
 
     if controller not in LAW_NAMES:
         raise ConfigError(f"unknown controller {controller!r}: known are {', '.join(LAW_NAMES)}")
-    cfg = LoopConfig(settle_s=settle_s, initial_error=tuple(float(v) for v in initial_error),
+    # cfg.check() refuses anything but three numbers
+    ie = cast(tuple[float, float, float], tuple(float(v) for v in initial_error))
+    cfg = LoopConfig(settle_s=settle_s, initial_error=ie,
                      pose_source=pose_source, command=command, anchor=anchor, stale_s=stale_s, late_s=late_s,
                      resume_s=resume_s)
     cfg.check()
@@ -123,7 +125,7 @@ def run_tracking(
         fixed = params0 if robot_params is not None else None  # else chosen from the subclass
         # Resuming needs the driver to reconnect after a link loss; short backoff steps so a link
         # that comes back is found well inside resume_s.
-        rc = ({"auto_reconnect": True, "reconnect_initial_s": 0.2,
+        rc: dict[str, Any] = ({"auto_reconnect": True, "reconnect_initial_s": 0.2,
                "reconnect_max_s": min(1.0, max(0.2, resume_s / 4))} if resume_s > 0 else {})
         rob = Robot(robot_str, baud=baud, params=fixed,
                     pose_source=pose_source, lockstep=lockstep, link_timeout_s=link_timeout_s,
@@ -151,6 +153,8 @@ def run_tracking(
         if on_connected is not None:
             on_connected(rob)
         info = rob.info
+        if info is None:  # connect() sets it; a Robot without one cannot be tracked
+            raise RuntimeError(f"{rob.robot}: connected but without robot info")
         params = rob.params or params0
         if params is not params0:
             law = make_law(controller, law.g, params, ts=ref.ts)  # the connected robot's constants

@@ -562,7 +562,7 @@ class Robot:
                         and self._link_state == "connected")
                 ready = sel.select(IDLE_POLL_S if idle else POLL_S)
                 with self._cond:
-                    if self._transport is not tr or self._session is None:
+                    if self._transport is not tr or self._session is None or tr is None:
                         continue
                     sess = self._session
                     now = time.monotonic()

@@ -92,7 +92,9 @@ class Transport(Protocol):
 
     kind: str
     label: str
-    baud: int | None
+
+    @property
+    def baud(self) -> int | None: ...  # serial: the current rate; None on TCP
 
     def fileno(self) -> int: ...
     def read(self) -> bytes: ...  # after select says readable; b"" if nothing; LinkError on EOF

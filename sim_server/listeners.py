@@ -102,6 +102,10 @@ class Endpoint(abc.ABC):
         """Time-driven housekeeping (preemption, inter-byte timeout, fault hooks); none by default."""
 
     @abc.abstractmethod
+    def flush(self, sel: selectors.BaseSelector) -> None:
+        """Write what `out` holds, as far as the descriptor takes it. TcpEndpoint, PtyEndpoint."""
+
+    @abc.abstractmethod
     def close(self) -> None:
         """Implemented by TcpEndpoint and PtyEndpoint."""
 

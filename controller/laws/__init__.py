@@ -22,6 +22,7 @@ LAW_NAMES = tuple(LAWS)
 
 class Law(Protocol):
     name: str
+    g: Any  # the law's gains dataclass (controller.gains)
 
     def reset(self, v0: float = 0.0, w0: float = 0.0) -> None: ...
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -65,7 +66,8 @@ SPECS = {
 }
 
 
-def load_trajectory(name_or_path: str | Path, robot_limits: RobotLimits | None = None) -> Reference:
+def load_trajectory(name_or_path: str | os.PathLike[str],
+                    robot_limits: RobotLimits | None = None) -> Reference:
     """Load configs/trajectories/NAME.yaml (or a path) into a Reference, refusing what the robot can't do."""
     text = str(name_or_path)
     if not (Path(text).suffix or "/" in text or Path(text).exists()):
@@ -84,7 +86,7 @@ def trajectory_from_mapping(
     if kind not in SPECS:
         got = "missing" if kind is None else repr(kind)
         raise ConfigError(f"{where}: kind: expected one of {', '.join(KINDS)}, got {got}")
-    spec = build(SPECS[kind], data, where)
+    spec: Any = build(SPECS[kind], data, where)
     robot = robot_limits or PATROLBOT_LIMITS
     _check_limits_vs_robot(spec.limits, robot, where)
     if spec.ts * 100 != round(spec.ts * 100):

@@ -125,7 +125,7 @@ class Reference:
         if t >= self.t[-1]:
             end = self.at_index(-1)
             return RefSample(t, end.x, end.y, end.theta, 0.0, 0.0, 0.0, 0.0)
-        k = int(min(np.searchsorted(self.t, t, side="right") - 1, len(self.t) - 2))
+        k = min(int(np.searchsorted(self.t, t, side="right")) - 1, len(self.t) - 2)
         t0, t1 = float(self.t[k]), float(self.t[k + 1])
         f = (t - t0) / (t1 - t0)
 

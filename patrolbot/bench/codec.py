@@ -24,7 +24,7 @@ SAMPLE_SIP = StandardSip(
     fault_flags=0, lat_vel=0, temperature=-128, state_of_charge=90, uctime=123456789, flags3=0)
 
 
-def _rate(fn: Callable[[int], None], seconds: float, batch: int) -> float:
+def _rate(fn: Callable[[int], object], seconds: float, batch: int) -> float:
     """Calls per second of fn (called with a counter), measured over at least `seconds`."""
     fn(0)
     n = 0

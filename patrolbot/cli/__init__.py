@@ -11,6 +11,7 @@ import importlib
 import logging
 import signal
 import sys
+from typing import NoReturn
 
 from .. import __version__
 from ..errors import EXIT_INTERRUPTED, PatrolbotError
@@ -52,7 +53,7 @@ def _on_sigterm(signum, frame):  # noqa: ARG001
 class _Parser(argparse.ArgumentParser):
     """argparse with its errors on one line, like every other error (no usage block)."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 

@@ -138,6 +138,8 @@ def _truth_session(args: argparse.Namespace):
     if getattr(args, "no_zenoh", False) or not zenoh_explicit(args):
         return None
     conf = zenoh_from_args(args)
+    if conf is None:
+        return None
     from ..telemetry.zenoh_sink import open_session
 
     return open_session(conf)

@@ -180,4 +180,5 @@ def parse_command(name: str, payload: bytes | None, limits: Limits) -> Command:
                                   f"cmd/run: settle_s {settle:g} out of range (0..{MAX_SETTLE_S:g} s)")
         return Run(traj, ctrl, (err[0], err[1], err[2]), settle)
     _keys(data, (), name)
-    return {"stop": Stop, "estop": EStop, "cancel": Cancel}[name]()
+    simple: dict[str, type[Stop | EStop | Cancel]] = {"stop": Stop, "estop": EStop, "cancel": Cancel}
+    return simple[name]()

@@ -156,7 +156,7 @@ class RobotService:
                                               daemon=True)
             self._watchdog.start()
             self._log("INFO", f"serving {self.robot_id} ({self.robot.robot}); commands on "
-                              f"{rec.topic(self.robot_id, 'cmd/*')}")
+                              f"{rec.topic(self.robot_id or '', 'cmd/*')}")
             self.ready.set()
             if self.notifier is not None:
                 self.notifier.ready(self._status_text())
@@ -268,7 +268,8 @@ class RobotService:
         adapters.publish_all(self.bus, payloads, t)
 
     def _publish_state(self, st: Any) -> None:
-        publish_state_records(self.bus, st, self.robot.health, self.counters.as_counters())
+        if self.bus is not None:  # set by start() before the state loop runs
+            publish_state_records(self.bus, st, self.robot.health, self.counters.as_counters())
 
     def _publish_link(self) -> None:
         from ..telemetry import adapters
@@ -407,7 +408,7 @@ class RobotService:
                 if self._run_active or self._run_req is not None:
                     raise CommandRejected("rejected", "cmd/vel: a trajectory run is active "
                                                       "(send cmd/cancel or cmd/stop first)")
-                vel, rot = self.limits_mm
+                vel, rot = self.limits_mm or (0.0, 0.0)  # set by start(); before it nothing moves
                 # validated against the same limits: only float rounding can reach them here
                 mm = max(-vel, min(vel, cmd.v * 1000.0))
                 deg = max(-rot, min(rot, math.degrees(cmd.w)))
@@ -479,7 +480,7 @@ class RobotService:
         st = self.robot.latest
         if st is not None and (st.estop_pressed or not st.motors_enabled):
             raise CommandRejected("rejected", f"cmd/run: {self._motion_hint()}")
-        reference = prepare_run(cmd, self.limits_mm, self.robot.params)
+        reference = prepare_run(cmd, self.limits_mm or (0.0, 0.0), self.robot.params)
         self.robot.stop()  # the run starts from rest, not from a streamed velocity
         self._last_vel_t, self._vel_moving = None, False
         self._run_cancel.clear()
@@ -552,7 +553,7 @@ class RobotService:
         stream = f"cmd/{name}" if name in COMMANDS else "cmd/unknown"
         t = time.time_ns()
         try:
-            self.mcap.write(rec.make_record(self.robot_id, stream,
+            self.mcap.write(rec.make_record(self.robot_id or "", stream,
                                             rec.command_received(t, name[:64], body, accepted, reason), t))
         except Exception as exc:
             log.debug("audit record not written: %s", exc)

@@ -98,7 +98,8 @@ def info_payload(info: Any, t_ns: int) -> Payloads:
                 "subclass": info.subclass, "serial": info.serial, "lockstep": info.lockstep,
                 "baud": info.baud, "ticks_mm": info.ticks_mm}
     config = None if info.config is None else dataclasses.asdict(info.config)
-    params = dataclasses.asdict(info.params) if dataclasses.is_dataclass(info.params) else {}
+    p = info.params
+    params = dataclasses.asdict(p) if dataclasses.is_dataclass(p) and not isinstance(p, type) else {}
     return [("state/info", rec.info(t_ns, info.robot_id, identity, params, config, versions()))]
 
 

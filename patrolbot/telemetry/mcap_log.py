@@ -258,22 +258,23 @@ def log_info(path: str | os.PathLike[str]) -> LogInfo:
     """Topics, counts, time span, metadata and attachment names of a log (finished or not)."""
     finished = is_finished(path)
     info = LogInfo(str(path), finished)
+    summary = None
     if finished:
         with _open(path) as f:
-            reader = make_reader(f)
-            summary = reader.get_summary()
-            stats = summary.statistics
-            info.chunks = len(summary.chunk_indexes)
-            for cid, ch in summary.channels.items():
-                sch = summary.schemas.get(ch.schema_id)
-                count = stats.channel_message_counts.get(cid, 0) if stats else 0
-                info.topics[ch.topic] = (sch.name if sch else "", count)
-            if stats:
-                info.messages = stats.message_count
-                if stats.message_count:
-                    info.start_ns, info.end_ns = stats.message_start_time, stats.message_end_time
-            info.metadata = [m.name for m in summary.metadata_indexes]
-            info.attachments = [a.name for a in summary.attachment_indexes]
+            summary = make_reader(f).get_summary()
+    if summary is not None:  # a finished file without a summary section is scanned below
+        stats = summary.statistics
+        info.chunks = len(summary.chunk_indexes)
+        for cid, ch in summary.channels.items():
+            sch = summary.schemas.get(ch.schema_id)
+            count = stats.channel_message_counts.get(cid, 0) if stats else 0
+            info.topics[ch.topic] = (sch.name if sch else "", count)
+        if stats:
+            info.messages = stats.message_count
+            if stats.message_count:
+                info.start_ns, info.end_ns = stats.message_start_time, stats.message_end_time
+        info.metadata = [m.name for m in summary.metadata_indexes]
+        info.attachments = [a.name for a in summary.attachment_indexes]
         return info
     for m in iter_log(path):
         schema, n = info.topics.get(m.topic, (m.schema_name, 0))

@@ -162,7 +162,7 @@ def load_run(path: str | os.PathLike[str], robot: str | None = None, prefix: str
     robots = sorted(raw)
     if robot is None:
         with_ctrl = [r for r in robots if "control/error" in raw[r]]
-        robot = (with_ctrl or robots or [None])[0]
+        robot = with_ctrl[0] if with_ctrl else (robots[0] if robots else None)
         if robot is None:
             raise UsageError(f"{p}: no {prefix}/<robot>/... telemetry in this log")
     elif robot not in raw:
@@ -228,7 +228,8 @@ def run_metrics(run: RunLog) -> tuple[dict[str, Any] | None, dict[str, Any] | No
         acc = MetricsAccumulator()
         for k in np.flatnonzero(idx >= 0):
             j = idx[k]
-            r = RefSample(*(float(ref[n][j]) for n in ("t", "x", "y", "theta", "v", "omega")), 0.0, 0.0)
+            t, x, y, th, v, w = (float(ref[n][j]) for n in ("t", "x", "y", "theta", "v", "omega"))
+            r = RefSample(t, x, y, th, v, w, 0.0, 0.0)
             acc.add_pose(r.t, float(tr["x"][k]), float(tr["y"][k]), float(tr["theta"][k]), r)
         if len(acc):
             truth = acc.result()

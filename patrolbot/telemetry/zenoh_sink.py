@@ -96,8 +96,11 @@ class ZenohSink:
     def _publisher(self, record: Record) -> Any:
         pub = self._publishers.get(record.topic)
         if pub is None:
+            session = self.session
+            if session is None:  # the publishing thread is only started with a session
+                raise RuntimeError("ZenohSink: no Zenoh session to publish on")
             cc = zenoh.CongestionControl.BLOCK if self.block else zenoh.CongestionControl.DROP
-            pub = self.session.declare_publisher(
+            pub = session.declare_publisher(
                 record.topic, encoding=zenoh.Encoding.APPLICATION_JSON.with_schema(record.schema_name),
                 congestion_control=cc)
             self._publishers[record.topic] = pub
