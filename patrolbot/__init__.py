@@ -1,3 +1,5 @@
 """patrolbot: ARCOS driver, controller and emulator for the MobileRobots PatrolBot."""
 
-__version__ = "0.1.0"
+from ._version import __version__
+
+__all__ = ["__version__"]

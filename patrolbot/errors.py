@@ -1,46 +1,64 @@
-"""Errors that the CLI turns into one clear line and a documented exit code."""
+"""The errors every part raises, as types: code branches on the type, never on the message text.
+
+The CLI turns each into one line and an exit code (`patrolbot.cli.exits`); the library itself
+knows nothing about exit codes.
+
+    PatrolbotError
+    ├── ConfigError          a configuration file or value is invalid
+    ├── UsageError           a command-line value or robot string is invalid
+    ├── IOFailure            a file could not be read or written
+    ├── Cancelled            a run was cancelled on request (cmd/cancel)
+    └── UnavailableError     a robot, device, host or network endpoint could not be reached
+        └── LinkError        the link to the robot is not usable
+            ├── NotConnected no link: never connected, closed, or down (a command is refused, not queued)
+            ├── LinkLost     the link was up and went down (reported once)
+            └── LinkTimeout  no SIP within the time asked for (also a TimeoutError)
+    Terminated (KeyboardInterrupt)  SIGTERM, raised in the main thread so every cleanup path runs
+"""
 
 from __future__ import annotations
 
-# Exit codes (sysexits-style), listed in `patrolbot --help` and the README.
-EXIT_OK = 0
-EXIT_FAILURE = 1  # unexpected error, or a run that aborted
-EXIT_USAGE = 2  # bad command-line value (argparse's own code)
-EXIT_UNAVAILABLE = 69  # robot, serial device, host or Zenoh endpoint not reachable
-EXIT_IOERR = 74  # file could not be read or written
-EXIT_CONFIG = 78  # invalid configuration file or value
-EXIT_INTERRUPTED = 130  # SIGINT
-
 
 class PatrolbotError(Exception):
-    """Base class: a message for the user and the exit code that goes with it."""
-
-    exit_code = EXIT_FAILURE
+    """Base class: a message for the user, on one line."""
 
 
 class ConfigError(PatrolbotError):
     """A configuration file or value is invalid (names the file, key and what was expected)."""
 
-    exit_code = EXIT_CONFIG
-
 
 class UsageError(PatrolbotError):
     """A command-line value is invalid."""
-
-    exit_code = EXIT_USAGE
 
 
 class UnavailableError(PatrolbotError):
     """A robot, device, host or network endpoint could not be reached."""
 
-    exit_code = EXIT_UNAVAILABLE
-
-
-class LinkError(UnavailableError):
-    """The link to the robot is down (a command was refused, not queued)."""
-
 
 class IOFailure(PatrolbotError):
     """A file could not be read or written."""
 
-    exit_code = EXIT_IOERR
+
+class LinkError(UnavailableError):
+    """The link to the robot is not usable (base of the three cases below)."""
+
+
+class NotConnected(LinkError):
+    """There is no link: never connected, closed for good, or down while reconnecting.
+    A command raising this was refused, not queued."""
+
+
+class LinkLost(LinkError):
+    """The link was up and went down (EOF, write failure, no SIP for the link timeout)."""
+
+
+class LinkTimeout(LinkError, TimeoutError):
+    """No SIP arrived within the time the caller asked for; the link may still be up."""
+
+
+class Cancelled(PatrolbotError):
+    """A run was cancelled on request (the service's cmd/cancel, cmd/stop, ...)."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that every cleanup path runs (like Ctrl-C)."""

@@ -165,9 +165,10 @@ def test_cli_style_error_is_one_line(tmp_path):
     p = write(tmp_path, "kind: spline\nwaypoints: [[0, 0], [0, 0]]\n")
     code = (
         "import sys\nfrom controller.trajectory import load_trajectory\n"
+        "from patrolbot.cli.exits import exit_code\n"
         "from patrolbot.errors import ConfigError\n"
         f"try:\n    load_trajectory({str(p)!r})\n"
-        "except ConfigError as e:\n    print(e); sys.exit(e.exit_code)\n"
+        "except ConfigError as e:\n    print(e); sys.exit(exit_code(e))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
     assert out.returncode == 78 and out.stdout.count("\n") == 1 and "duplicates" in out.stdout

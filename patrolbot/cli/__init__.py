@@ -12,8 +12,9 @@ import logging
 import signal
 import sys
 
-from .. import __version__
-from ..errors import EXIT_INTERRUPTED, PatrolbotError
+from .._version import __version__
+from ..errors import PatrolbotError, Terminated
+from .exits import EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, exit_code
 
 SUBCOMMANDS = [
     "sim",
@@ -41,10 +42,6 @@ EPILOG = """exit codes:
 """
 
 
-class Terminated(KeyboardInterrupt):
-    """Raised in the main thread on SIGTERM so that every cleanup path runs."""
-
-
 def _on_sigterm(signum, frame):  # noqa: ARG001
     raise Terminated()
 
@@ -53,7 +50,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse with its errors on one line, like every other error (no usage block)."""
 
     def error(self, message: str):  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -89,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     if not getattr(args, "func", None):
         parser.print_help()
-        return 2
+        return EXIT_USAGE
     try:
         signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:  # not in the main thread (tests calling main())
@@ -98,9 +95,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except PatrolbotError as exc:
         print(f"patrolbot {args.command}: error: {exc}", file=sys.stderr)
-        return exc.exit_code
+        return exit_code(exc)
     except Terminated:
-        return 143
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
     except BrokenPipeError:

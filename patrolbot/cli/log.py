@@ -7,6 +7,7 @@ import sys
 from datetime import UTC, datetime
 
 from ..errors import IOFailure
+from .exits import EXIT_DATA_LOST
 
 RECOVER_EPILOG = """exit codes:
   0   recovered, and every byte of the input was read (a file killed at a record
@@ -84,4 +85,4 @@ def run_recover(args: argparse.Namespace) -> int:
             lost.append(f"{res.orphan_messages} messages without channel")
         detail += "; lost " + ", ".join(lost)
     print(f"recovered {res.messages_kept} messages ({detail}) -> {res.output}")
-    return 3 if res.data_lost else 0
+    return EXIT_DATA_LOST if res.data_lost else 0
