@@ -20,15 +20,30 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any
 
-from patrolbot.errors import ConfigError, LinkError, UnavailableError
+from patrolbot.errors import (
+    Cancelled,
+    ConfigError,
+    LinkError,
+    LinkLost,
+    LinkTimeout,
+    NotConnected,
+    Terminated,
+    UnavailableError,
+)
+from patrolbot.robot import Robot
+from patrolbot.state import RobotState
+from patrolbot.telemetry import adapters as ad
+from patrolbot.telemetry.bus import TelemetryBus
 
-from .deadline import DeadlineMonitor
-from .laws.base import State
+from .deadline import CycleTiming, DeadlineMonitor
+from .laws import Law
+from .laws.base import ControlOutput, State
 from .metrics import MetricsAccumulator
 from .timebase import FrameAligner, TimeBase, anchor_reference
-from .trajectory import Reference
+from .trajectory import Reference, RefSample
 
 log = logging.getLogger("controller.loop")
 
@@ -71,6 +86,18 @@ class LoopConfig:
             raise ConfigError(f"resume time must be >= 0 s, got {self.resume_s}")
 
 
+class AbortKind(StrEnum):
+    """Why a run ended early; code branches on this, `RunResult.reason` is the text for people."""
+
+    STALE = "stale"  # no fresh state within the stale time
+    LINK = "link"  # the link was lost (or closed)
+    STALLED = "stalled"  # a wheel stayed stalled
+    REFUSED = "refused"  # the robot refused motion commands (e-stop, motors off)
+    CANCELLED = "cancelled"  # cancelled on request (the service's cmd/cancel, cmd/stop, ...)
+    INTERRUPTED = "interrupted"  # SIGINT / SIGTERM
+    ERROR = "error"  # anything else (the law, telemetry, a callback)
+
+
 @dataclass
 class RunResult:
     """Outcome of one run; `as_dict()` is the `patrolbot run --json` object."""
@@ -103,6 +130,7 @@ class RunResult:
     resumes: int = 0  # outages (stale state / link loss) the run resumed after
     outage_s: float = 0.0  # wall time lost in those outages
     degraded: bool = False  # True when the run resumed at least once
+    abort: AbortKind | None = None  # why it aborted (None: it did not)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -118,6 +146,7 @@ class RunResult:
             "extended": self.extended, "log": self.log,
             "anchor": None if self.anchor is None else list(self.anchor),
             "resumes": self.resumes, "outage_s": self.outage_s, "degraded": self.degraded,
+            "abort": None if self.abort is None else str(self.abort),
         }
 
 
@@ -126,7 +155,11 @@ TRACE_KEYS = ("t", "x", "y", "theta", "v", "w", "xd", "yd", "thd", "vd", "wd", "
 
 
 class _Abort(Exception):
-    """Ends the loop with a reason (stale state, refused motion)."""
+    """Ends the loop: its kind, and the reason as text."""
+
+    def __init__(self, kind: AbortKind, reason: str) -> None:
+        super().__init__(reason)
+        self.kind = kind
 
 
 class TrackingLoop:
@@ -136,8 +169,9 @@ class TrackingLoop:
     `on_cycle(k, state, out)` is called after each command (tests and tools; may raise).
     """
 
-    def __init__(self, robot: Any, law: Any, reference: Reference, config: LoopConfig | None = None,
-                 bus: Any = None, *, on_cycle: Callable[[int, Any, Any], None] | None = None,
+    def __init__(self, robot: Robot, law: Law, reference: Reference, config: LoopConfig | None = None,
+                 bus: TelemetryBus | None = None, *,
+                 on_cycle: Callable[[int, RobotState, ControlOutput], None] | None = None,
                  controller_name: str | None = None) -> None:
         self.robot = robot
         self.law = law
@@ -147,10 +181,10 @@ class TrackingLoop:
         self.cfg.check()
         self.bus = bus
         self.on_cycle = on_cycle
-        self.controller_name = controller_name or getattr(law, "name", type(law).__name__)
-        info = getattr(robot, "info", None)
-        self.lockstep = bool(getattr(info, "lockstep", False))
-        params = getattr(robot, "params", None)
+        self.controller_name: str = controller_name or law.name
+        info = robot.info
+        self.lockstep = bool(info is not None and info.lockstep)
+        params = robot.params
         self.wheel_radius = params.physical.wheel_radius_m if params is not None else 0.095
         self.ts = reference.ts
         self.monitor = DeadlineMonitor(reference.ts, self.cfg.late_s, wall_deadlines=not self.lockstep)
@@ -177,24 +211,28 @@ class TrackingLoop:
     def run(self) -> RunResult:
         """Drive the whole trajectory (+ settle); always ends with VEL 0/RVEL 0 and ENABLE 0."""
         wall0 = time.monotonic()
-        aborted, reason, interrupted = False, None, None
+        kind: AbortKind | None = None
+        reason: str | None = None
+        interrupted: str | None = None
         try:
             self._publish_info()
             self._loop()
         except _Abort as exc:
-            aborted, reason = True, str(exc)
+            kind, reason = exc.kind, str(exc)
         except LinkError as exc:
-            aborted, reason = True, f"link: {exc}"
+            kind, reason = AbortKind.LINK, f"link: {exc}"
+        except Cancelled:
+            kind, reason = AbortKind.CANCELLED, "cancelled"
         except KeyboardInterrupt as exc:
-            interrupted = "SIGTERM" if type(exc).__name__ == "Terminated" else "SIGINT"
-            aborted, reason = True, f"interrupted ({interrupted})"
+            interrupted = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+            kind, reason = AbortKind.INTERRUPTED, f"interrupted ({interrupted})"
         except Exception as exc:  # any failure in the law, the telemetry or a callback: stop safely
             log.exception("tracking loop failed")
-            aborted, reason = True, f"error: {type(exc).__name__}: {exc}"
+            kind, reason = AbortKind.ERROR, f"error: {type(exc).__name__}: {exc}"
         finally:
-            self._safe_stop(wait_rest=not (aborted and reason and (reason.startswith("stale")
-                                                                    or reason.startswith("link"))))
-        return self._result(aborted, reason, interrupted, time.monotonic() - wall0)
+            # no state is coming: do not wait for the robot to come to rest before ENABLE 0
+            self._safe_stop(wait_rest=kind not in (AbortKind.STALE, AbortKind.LINK))
+        return self._result(kind, reason, interrupted, time.monotonic() - wall0)
 
     def _loop(self) -> None:
         cfg, robot = self.cfg, self.robot
@@ -241,7 +279,7 @@ class TrackingLoop:
             self._stalled = self._stalled + 1 if (st.stall_left or st.stall_right) else 0
             if self._stalled >= STALL_LIMIT:
                 side = "left" if st.stall_left else "right"
-                raise _Abort(f"wheel stalled ({side}) for {STALL_LIMIT} SIPs")
+                raise _Abort(AbortKind.STALLED, f"wheel stalled ({side}) for {STALL_LIMIT} SIPs")
             k += 1
             if t >= end_t - 1e-9:
                 return
@@ -249,7 +287,7 @@ class TrackingLoop:
 
     # ---- pieces ----------------------------------------------------------------------------
 
-    def _next(self) -> Any:
+    def _next(self) -> RobotState:
         """The next fresh state; _Abort when none arrives within the stale time."""
         stale = self.cfg.stale_s
         while True:
@@ -261,17 +299,16 @@ class TrackingLoop:
                 timeout = max(0.001, base + stale - now)
             try:
                 st = self.robot.next_state(timeout=timeout)
-            except LinkError as exc:
-                if "no SIP" in str(exc):
-                    waited = time.monotonic() - (self._last_t or now)
-                    why = f"stale: no SIP for {waited:.2f} s (limit {stale:g} s)"
-                elif self.cfg.resume_s > 0:
-                    why = f"link: {exc}"
-                else:
-                    raise
+            except LinkTimeout:
+                waited = time.monotonic() - (self._last_t or now)
+                why = f"stale: no SIP for {waited:.2f} s (limit {stale:g} s)"
                 if self.cfg.resume_s > 0:
-                    return self._outage(why)
-                raise _Abort(why) from None
+                    return self._outage(AbortKind.STALE, why)
+                raise _Abort(AbortKind.STALE, why) from None
+            except LinkError as exc:
+                if self.cfg.resume_s > 0:
+                    return self._outage(AbortKind.LINK, f"link: {exc}")
+                raise
             age = time.monotonic() - st.t
             if st.stale or (not self.lockstep and age > stale):
                 self.skipped += 1  # never drive on stale data; a fresher SIP may be queued behind it
@@ -279,7 +316,7 @@ class TrackingLoop:
             self._last_t = st.t
             return st
 
-    def _outage(self, why: str) -> Any:
+    def _outage(self, kind: AbortKind, why: str) -> RobotState:
         """Stop now, wait up to resume_s for a fresh state, re-arm and rebase; _Abort on timeout."""
         cfg, robot = self.cfg, self.robot
         t_last = self._last_t if self._last_t is not None else time.monotonic()
@@ -288,19 +325,21 @@ class TrackingLoop:
             robot.stop()  # never drive on stale data, even while waiting
         except Exception as exc:  # link gone: the firmware stops on the dropped connection/watchdog
             log.warning("stop command not sent: %s", exc)
-        reconnects = bool(getattr(robot, "auto_reconnect", False))
         deadline = time.monotonic() + cfg.resume_s
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
-                raise _Abort(f"{why}; no fresh state within {cfg.resume_s:g} s (resume)")
+                raise _Abort(kind, f"{why}; no fresh state within {cfg.resume_s:g} s (resume)")
             try:
                 st = robot.next_state(timeout=min(left, 0.5))
-            except LinkError as exc:
-                msg = str(exc)
-                if "not connected" in msg or ("no SIP" not in msg and not reconnects):
-                    raise _Abort(f"{why}; {msg}") from None  # no way back on this link
-                continue  # silent or reconnecting (the driver backs off): keep waiting
+            except LinkTimeout:
+                continue  # silent, or reconnecting (the driver backs off): keep waiting
+            except NotConnected as exc:
+                raise _Abort(kind, f"{why}; {exc}") from None  # closed: no way back on this link
+            except LinkLost as exc:
+                if not robot.auto_reconnect:
+                    raise _Abort(kind, f"{why}; {exc}") from None
+                continue  # the driver is reconnecting
             if st.stale or (not self.lockstep and time.monotonic() - st.t > cfg.stale_s):
                 self.skipped += 1
                 continue
@@ -342,28 +381,28 @@ class TrackingLoop:
         return t_r + length * (x ** 3 - x ** 4 / 2), (3 * x * x - 2 * x ** 3, (6 * x - 6 * x * x) / length)
 
     @staticmethod
-    def _scaled(r: Any, s: float, ds: float) -> Any:
+    def _scaled(r: RefSample, s: float, ds: float) -> RefSample:
         """The sample of the time-warped reference: rates times s, accelerations by the chain rule."""
         return dataclasses.replace(r, v=r.v * s, w=r.w * s, dv=r.dv * s * s + r.v * ds,
                                    dw=r.dw * s * s + r.w * ds)
 
-    def _pose(self, st: Any) -> tuple[float, float, float]:
+    def _pose(self, st: RobotState) -> tuple[float, float, float]:
         if self.cfg.pose_source == "encoder" and st.enc_pose is not None:
             return st.enc_pose.x, st.enc_pose.y, st.enc_pose.theta
         return st.x, st.y, st.theta
 
-    def _command(self, out: Any) -> None:
+    def _command(self, out: ControlOutput) -> None:
         if self.cfg.command == "vel2":
             ok = self.robot.wheel_speeds(out.wheel_r, out.wheel_l)
         else:
             ok = self.robot.vel_rotvel(out.v_cmd * 1000.0, math.degrees(out.w_cmd))
         self._refused = 0 if ok else self._refused + 1
         if self._refused >= REFUSED_LIMIT:
-            st = getattr(self.robot, "latest", None)
+            st = self.robot.latest
             why = ("e-stop pressed" if st is not None and st.estop_pressed else "motors disabled")
-            raise _Abort(f"robot refused motion commands ({why})")
+            raise _Abort(AbortKind.REFUSED, f"robot refused motion commands ({why})")
 
-    def _truth(self, st: Any, r: Any) -> tuple[float, float, float, float, float] | None:
+    def _truth(self, st: RobotState, r: RefSample) -> tuple[float, float, float, float, float] | None:
         """Ground truth in the loop's frame (x, y, theta, v, w), added to the truth metrics."""
         if st.truth is None:
             return None
@@ -381,8 +420,8 @@ class TrackingLoop:
         self.acc_truth.add_pose(r.t, x, y, th, r)
         return x, y, th, v, w
 
-    def _record(self, st: Any, r: Any, out: Any, pose: tuple[float, float, float],
-                truth: tuple[float, ...] | None) -> None:
+    def _record(self, st: RobotState, r: RefSample, out: ControlOutput, pose: tuple[float, float, float],
+                truth: tuple[float, float, float, float, float] | None) -> None:
         tr = self.trace
         nan = math.nan
         row = (r.t, pose[0], pose[1], pose[2], st.v, st.w, r.x, r.y, r.theta, r.v, r.w, out.xe, out.ye,
@@ -391,36 +430,31 @@ class TrackingLoop:
         for key, val in zip(TRACE_KEYS, row):
             tr[key].append(float(val))
 
-    def _stamp(self, st: Any, t: float) -> int:
+    def _stamp(self, st: RobotState, t: float) -> int:
         """One timestamp per cycle: virtual time in lockstep, the SIP's host arrival otherwise."""
         if self.lockstep:
             return self._wall0_ns + int(round(t * 1e9))
         return self._wall0_ns + int(round((st.t - self._mono0) * 1e9))
 
-    def _publish(self, st: Any, r: Any, out: Any, pose: tuple[float, float, float],
-                 truth: tuple[float, ...] | None, timing: Any, latency: float) -> None:
+    def _publish(self, st: RobotState, r: RefSample, out: ControlOutput, pose: tuple[float, float, float],
+                 truth: tuple[float, float, float, float, float] | None, timing: CycleTiming,
+                 latency: float) -> None:
         if self.bus is None:
             return
-        from patrolbot.telemetry import adapters as ad
-
         t_ns = self._stamp(st, r.t)
         items = ad.state_payloads(st, t_ns, self.cfg.pose_source, pose)
-        health = getattr(self.robot, "health", None)
-        if health is not None:
-            items += ad.link_payload(health, t_ns)
+        items += ad.link_payload(self.robot.health, t_ns)
         items += ad.control_payloads(
             t_ns, r, out, wheel_radius=self.wheel_radius, period_s=timing.period_s,
             late=self.monitor.late, missed=self.monitor.missed, sip_to_command_s=latency)
         if truth is not None:
-            items += ad.truth_payload(t_ns, st.robot_time, truth[:3], truth[3], truth[4])
+            items += ad.truth_payload(t_ns, st.robot_time, (truth[0], truth[1], truth[2]), truth[3], truth[4])
         ad.publish_all(self.bus, items, t_ns)
 
     def _publish_info(self) -> None:
-        info = getattr(self.robot, "info", None)
+        info = self.robot.info
         if self.bus is None or info is None:
             return
-        from patrolbot.telemetry import adapters as ad
-
         ad.publish_all(self.bus, ad.info_payload(info, time.time_ns()), time.time_ns())
 
     def _safe_stop(self, wait_rest: bool) -> None:
@@ -446,20 +480,21 @@ class TrackingLoop:
         except Exception as exc:
             log.warning("ENABLE 0 not sent: %s", exc)
 
-    def _result(self, aborted: bool, reason: str | None, interrupted: str | None, wall: float) -> RunResult:
-        info = getattr(self.robot, "info", None)
+    def _result(self, kind: AbortKind | None, reason: str | None, interrupted: str | None,
+                wall: float) -> RunResult:
+        info = self.robot.info
         has_truth = len(self.acc_truth) > 0
         ref = self.reference or self.reference_in
         stats = self.monitor.stats()
         return RunResult(
             metrics=self.acc.result(), truth_metrics=self.acc_truth.result() if has_truth else None,
-            extended=self.acc.extended() if len(self.acc) else {}, aborted=aborted, reason=reason,
+            extended=self.acc.extended() if len(self.acc) else {}, aborted=kind is not None, reason=reason,
             cycles=len(self.acc), late=self.monitor.late, missed=self.monitor.missed,
             skipped=self.skipped, duration_s=self._t, wall_s=wall, controller=self.controller_name,
-            trajectory=ref.name, robot=getattr(self.robot, "robot", ""),
-            robot_id=getattr(info, "robot_id", None), lockstep=self.lockstep,
+            trajectory=ref.name, robot=self.robot.robot,
+            robot_id=None if info is None else info.robot_id, lockstep=self.lockstep,
             pose_source=self.cfg.pose_source, command=self.cfg.command,
-            initial_error=tuple(self.cfg.initial_error), settle_s=self.cfg.settle_s, timing=stats,
+            initial_error=self.cfg.initial_error, settle_s=self.cfg.settle_s, timing=stats,
             interrupted=interrupted, anchor=getattr(self, "anchor_pose", None), trace=self.trace,
-            resumes=self.resumes, outage_s=self.outage_s, degraded=self.resumes > 0,
+            resumes=self.resumes, outage_s=self.outage_s, degraded=self.resumes > 0, abort=kind,
         )

@@ -116,16 +116,36 @@ def load_robot_params(
     return build(RobotParams, data, str(path))
 
 
+@dataclass(frozen=True)
+class ParamSets:
+    """Every parameter file under configs/robots/, by subclass: loaded before a connect, so that
+    the driver's I/O thread only looks one up (no YAML parsing there)."""
+
+    by_subclass: dict[str, RobotParams]
+    folder: Path
+
+    def for_subclass(self, subclass: str) -> RobotParams:
+        """The set whose identity.subclass matches (case-insensitive), or a clear ConfigError."""
+        found = self.by_subclass.get(subclass.lower())
+        if found is not None:
+            return found
+        known = [p.identity.subclass for p in self.by_subclass.values()]
+        raise ConfigError(
+            f"no parameters for robot subclass {subclass!r} under {self.folder} "
+            f"(known: {', '.join(known) or 'none'})"
+        )
+
+
+def load_param_sets() -> ParamSets:
+    """Load every configs/robots/*.yaml (the first file of a subclass wins; ConfigError on a bad file)."""
+    folder = configs_dir() / "robots"
+    table: dict[str, RobotParams] = {}
+    for path in sorted(folder.glob("*.yaml")):
+        params = load_robot_params(path)
+        table.setdefault(params.identity.subclass.lower(), params)
+    return ParamSets(table, folder)
+
+
 def params_for_subclass(subclass: str) -> RobotParams:
     """The parameter set whose identity.subclass matches (case-insensitive), or a clear error."""
-    wanted = subclass.lower()
-    seen = []
-    for path in sorted((configs_dir() / "robots").glob("*.yaml")):
-        params = load_robot_params(path)
-        seen.append(params.identity.subclass)
-        if params.identity.subclass.lower() == wanted:
-            return params
-    raise ConfigError(
-        f"no parameters for robot subclass {subclass!r} under {configs_dir() / 'robots'} "
-        f"(known: {', '.join(seen) or 'none'})"
-    )
+    return load_param_sets().for_subclass(subclass)

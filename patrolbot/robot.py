@@ -6,6 +6,11 @@
 
 Commands issued between two `next_state()` calls apply to the next cycle (in lockstep the
 SIM_STEP for that cycle is sent after them). `close()` always stops, disables and CLOSEs.
+
+The parts, each readable and testable alone: `RobotOptions` (options), the transport registry
+and its `Endpoint` (transport), `CyclePairer` (which ENCODER/SIMSTAT go with which SIP, pairing),
+`LinkSupervisor` (link state, loss, reconnect with backoff, link). This class wires them around
+the session and keeps the command API. Every field below is changed with `_lock` held.
 """
 
 from __future__ import annotations
@@ -16,18 +21,30 @@ import selectors
 import threading
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from typing import Any
 
-from .errors import ConfigError, LinkError, PatrolbotError, UnavailableError
+from .errors import (
+    ConfigError,
+    LinkError,
+    LinkLost,
+    LinkTimeout,
+    NotConnected,
+    PatrolbotError,
+    UnavailableError,
+)
+from .link import LinkState, LinkSupervisor
 from .odometry import EncoderOdometry
-from .params import RobotParams, params_for_subclass
+from .options import RobotOptions
+from .pairing import Cycle, CyclePairer, LateEncoder
+from .params import ParamSets, RobotParams, load_param_sets
 from .protocol import client as cs
-from .protocol.commands import vel2_value
-from .protocol.packets import EncoderPacket, SimStat, StandardSip
-from .state import LinkHealth, RateMeter, RobotState, StateDecoder, Truth, truth_from_simstat
-from .transport import RobotAddress, Transport, open_transport, parse_robot
+from .protocol.client import ClientSession
+from .protocol.commands import Cmd, vel2_value
+from .protocol.packets import ENCODER_TYPE, SIMSTAT_TYPE, ConfigPacket, EncoderPacket, SimStat, StandardSip
+from .state import LinkHealth, RateMeter, RobotState, StateDecoder, truth_from_simstat
+from .transport import Endpoint, RobotAddress, Transport, open_endpoint, parse_robot
 
 log = logging.getLogger("patrolbot.robot")
 
@@ -35,8 +52,8 @@ POLL_S = 0.01  # I/O loop granularity: session timers are 10 ms apart at worst
 # Connected with nothing pending, the session only has its keep-alive (0.5 s) and SIP timeout
 # (0.5 s) timers, and SIPs wake the loop anyway: a finer tick only burns CPU (patrolbot bench cycle).
 IDLE_POLL_S = 0.05
-EXTRAS_WAIT_S = 0.03  # how long a SIP waits for its ENCODER/SIMSTAT companions
 MOVE_LIMIT_MM = 5000  # ARIA advises keeping MOVE within (-5000, 5000] (spec 6.5)
+HANDSHAKE_REOPENS = 3  # TCP reconnects inside one handshake after a stale-session CLOSE
 
 
 @dataclass(frozen=True)
@@ -49,7 +66,7 @@ class RobotInfo:
     robot_class: str
     subclass: str
     serial: str | None
-    config: Any | None  # ConfigPacket or None
+    config: ConfigPacket | None
     params: RobotParams
     lockstep: bool
     baud: int | None
@@ -70,114 +87,83 @@ class MotionLimits:
 
 
 class _RateLimitedWarning:
-    """One warning per key per interval, with the count of suppressed repeats."""
+    """One warning per key per interval, with the count of suppressed repeats (thread-safe)."""
 
     def __init__(self, interval_s: float = 1.0):
         self.interval = interval_s
         self._last: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
+        self._lock = threading.Lock()
 
     def warn(self, key: str, msg: str) -> None:
         now = time.monotonic()
-        if now - self._last.get(key, -1e9) >= self.interval:
+        with self._lock:
+            if now - self._last.get(key, -1e9) < self.interval:
+                self._suppressed[key] = self._suppressed.get(key, 0) + 1
+                return
             n = self._suppressed.pop(key, 0)
-            log.warning("%s%s", msg, f" ({n} similar suppressed)" if n else "")
             self._last[key] = now
-        else:
-            self._suppressed[key] = self._suppressed.get(key, 0) + 1
+        log.warning("%s%s", msg, f" ({n} similar suppressed)" if n else "")
 
 
 class Robot:
     """A connected PatrolBot (or any ARCOS server). See the module docstring for the pattern."""
 
-    def __init__(
-        self,
-        robot: str,
-        *,
-        baud: int | None = None,
-        params: RobotParams | None = None,
-        pose_source: str = "sip",
-        lockstep: bool | None = None,
-        sim_stat: bool | None = None,
-        encoder: bool | None = None,
-        enable_motors: bool = True,
-        link_timeout_s: float = 0.5,
-        connect_timeout_s: float = 12.0,
-        tcp_connect_timeout_s: float = 3.0,
-        auto_reconnect: bool = False,
-        reconnect_initial_s: float = 0.2,
-        reconnect_max_s: float = 5.0,
-        max_reconnect_attempts: int = 0,
-        timing: cs.SessionTiming | None = None,
-        queue_size: int = 1000,
-        robot_id: str | None = None,
-        sim_overrides: list[str] | None = None,
-    ):
-        if pose_source not in ("sip", "encoder"):
-            raise ConfigError(f"pose_source must be 'sip' or 'encoder', got {pose_source!r}")
-        self.address: RobotAddress = parse_robot(robot, baud)
+    def __init__(self, robot: str, options: RobotOptions | None = None, **kwargs: Any) -> None:
+        """`options` and/or keywords of `RobotOptions` (keywords win): Robot(url, auto_reconnect=True)."""
+        opts = replace(options or RobotOptions(), **kwargs)
+        opts.check()
+        self.options = opts
         self.robot = robot
-        self._fixed_params = params
-        self.pose_source = pose_source
-        is_sim = self.address.kind == "sim"
-        self._want_lockstep = is_sim if lockstep is None else lockstep
-        self._want_sim_stat = is_sim if sim_stat is None else sim_stat
-        self._want_encoder = encoder
-        self._enable_motors = enable_motors
-        self.link_timeout_s = link_timeout_s
-        self.connect_timeout_s = connect_timeout_s
-        self.tcp_connect_timeout_s = tcp_connect_timeout_s
-        self.auto_reconnect = auto_reconnect
-        self.reconnect_initial_s = reconnect_initial_s
-        self.reconnect_max_s = reconnect_max_s
-        self.max_reconnect_attempts = max_reconnect_attempts
-        base = timing or cs.SessionTiming()
-        self._timing = replace(base, sip_timeout_s=link_timeout_s)
-        self._robot_id = robot_id
-        self._sim_overrides = sim_overrides
+        self.address: RobotAddress = parse_robot(robot, opts.baud)
+        self.endpoint: Endpoint = open_endpoint(self.address, opts.transport_options)
+        self._want_lockstep = self.endpoint.lockstep_default if opts.lockstep is None else opts.lockstep
+        self._want_sim_stat = self.endpoint.sim_stat_default if opts.sim_stat is None else opts.sim_stat
+        self._timing = replace(opts.timing or cs.SessionTiming(), sip_timeout_s=opts.link_timeout_s)
 
         self._lock = threading.RLock()
         self._cond = threading.Condition(self._lock)
+        self._link = LinkSupervisor(self._cond, auto_reconnect=opts.auto_reconnect,
+                                    initial_s=opts.reconnect_initial_s, max_s=opts.reconnect_max_s,
+                                    max_attempts=opts.max_reconnect_attempts)
+        self._pairer = CyclePairer(encoder=opts.encoder is not False, sim_stat=self._want_sim_stat)
         self._queue: deque[RobotState] = deque()
-        self._queue_size = queue_size
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._transport: Transport | None = None
-        self._session: cs.ClientSession | None = None
-        self._sim: Any = None
-        self._tcp_target: RobotAddress | None = None
-        self._link_state = "closed"
-        self._loss_reason = ""
-        self._loss_unreported = False
+        self._session: ClientSession | None = None
+        self._param_sets: ParamSets | None = None
         self._connect_error: PatrolbotError | None = None
         self._connected_evt = False
+        self._handshake_reopens = 0
         self.info: RobotInfo | None = None
-        self.params: RobotParams | None = params
+        self.params: RobotParams | None = opts.params
         self._decoder: StateDecoder | None = None
         self._odom: EncoderOdometry | None = None
         self._limits: MotionLimits | None = None
         self.latest: RobotState | None = None
-        self._pending: tuple[StandardSip, bytes, float] | None = None
-        self._pending_t = 0.0
-        self._fresh_enc: tuple[int, int] | None = None
-        self._fresh_truth: Truth | None = None
-        self._seen_enc = False
-        self._seen_sim = False
-        self._pend_enc: tuple[int, int] | None = None
-        self._pend_truth: Truth | None = None
-        self._extras_after = False
         self._rate = RateMeter()
-        self._sips = 0
         self._last_sip_t: float | None = None
-        self._reconnects = 0
-        self._handshake_reopens = 0  # TCP reconnects inside one handshake (see _reopen_after_stale_close)
         self._refused = 0
         self._clipped = 0
         self._missed = 0
         self._prev_counters = (0, 0, 0)  # packets, checksum errors, dropped bytes of earlier sessions
-        self._motors_wanted = enable_motors
+        self._motors_wanted = opts.enable_motors
         self._enable_seq = 0
         self._warn = _RateLimitedWarning()
+
+    # options read by the layers above (the loop, the service)
+    @property
+    def pose_source(self) -> str:
+        return self.options.pose_source
+
+    @property
+    def link_timeout_s(self) -> float:
+        return self.options.link_timeout_s
+
+    @property
+    def auto_reconnect(self) -> bool:
+        return self.options.auto_reconnect
 
     # ---- lifecycle ---------------------------------------------------------------------------
 
@@ -192,20 +178,16 @@ class Robot:
         """Open the link and run the handshake; UnavailableError / ConfigError on failure."""
         if self._thread is not None:
             raise PatrolbotError("already connected (call close() first)")
+        if self.options.params is None and self._param_sets is None:
+            self._param_sets = load_param_sets()  # YAML here, never in the I/O thread
         self._stop.clear()
         self._handshake_reopens = 0
         try:
-            if self.address.kind == "sim":
-                from .simlink import SimLink
-
-                self._sim = SimLink(self.address.scenario, overrides=self._sim_overrides)
-                self._tcp_target = parse_robot(self._sim.start())
-            else:
-                self._tcp_target = self.address
+            self.endpoint.start()
             self._start_session(first=True)
             self._thread = threading.Thread(target=self._run, name="patrolbot-io", daemon=True)
             self._thread.start()
-            self._wait_connected(self.connect_timeout_s)
+            self._wait_connected(self.options.connect_timeout_s)
         except BaseException:
             self._teardown()
             raise
@@ -222,53 +204,54 @@ class Robot:
         deadline = time.monotonic() + self._timing.close_gap_s + 0.5
         while self._thread is not None and self._thread.is_alive() and time.monotonic() < deadline:
             with self._lock:
-                if self._session is None or self._session.closed or self._link_state != "connected":
+                if self._session is None or self._session.closed or self._link.state != LinkState.CONNECTED:
                     break
             time.sleep(POLL_S)
         self._teardown()
 
     def _teardown(self) -> None:
         self._stop.set()
-        t, self._thread = self._thread, None
+        with self._lock:
+            t, self._thread = self._thread, None
         if t is not None and t is not threading.current_thread():
             t.join(timeout=2.0)
         with self._cond:
             self._close_transport()
-            self._link_state = "closed"
+            self._link.closed()
             self._cond.notify_all()
-        sim, self._sim = self._sim, None
-        if sim is not None:
-            sim.stop()
+        self.endpoint.close()
 
     # ---- states ------------------------------------------------------------------------------
 
     def next_state(self, timeout: float = 1.0) -> RobotState:
-        """The next state, exactly once per SIP. LinkError if the link is lost or nothing arrives."""
+        """The next state, exactly once per SIP.
+
+        LinkLost once when the link went down, NotConnected when closed, LinkTimeout when no
+        SIP arrives within `timeout` (also while reconnecting)."""
         deadline = time.monotonic() + timeout
         with self._cond:
             if self._queue:
                 return self._queue.popleft()
-            if self._loss_unreported:
-                self._loss_unreported = False
-                raise LinkError(f"link to {self.robot} lost: {self._loss_reason}")
-            if self._link_state == "closed":
-                raise LinkError(f"not connected to {self.robot}")
+            self._raise_if_down()
             sess = self._session
-            if (self._link_state == "connected" and sess is not None and sess.lockstep
+            if (self._link.state == LinkState.CONNECTED and sess is not None and sess.lockstep
                     and sess.steps_outstanding <= 0):
                 sess.step(time.monotonic(), 1)
                 self._flush_quiet()
             while not self._queue:
                 left = deadline - time.monotonic()
-                if self._loss_unreported:
-                    self._loss_unreported = False
-                    raise LinkError(f"link to {self.robot} lost: {self._loss_reason}")
-                if self._link_state == "closed":
-                    raise LinkError(f"not connected to {self.robot}")
+                self._raise_if_down()
                 if left <= 0:
-                    raise LinkError(f"no SIP from {self.robot} within {timeout:g} s ({self._link_state})")
+                    raise LinkTimeout(f"no SIP from {self.robot} within {timeout:g} s ({self._link.state})")
                 self._cond.wait(min(left, 0.05))
             return self._queue.popleft()
+
+    def _raise_if_down(self) -> None:
+        reason = self._link.take_loss()
+        if reason is not None:
+            raise LinkLost(f"link to {self.robot} lost: {reason}")
+        if self._link.state == LinkState.CLOSED:
+            raise NotConnected(f"not connected to {self.robot}")
 
     def states(self, timeout: float = 1.0) -> Iterator[RobotState]:
         """Iterate over states until the link is lost or closed (raises LinkError then)."""
@@ -282,31 +265,31 @@ class Robot:
             r = self._session.reader if self._session else None
             p0, c0, d0 = self._prev_counters
             return LinkHealth(
-                state=self._link_state, sip_rate_hz=self._rate.rate(now),
+                state=str(self._link.state), sip_rate_hz=self._rate.rate(now),
                 last_sip_age_s=None if self._last_sip_t is None else now - self._last_sip_t,
-                sips=self._sips, packets=p0 + (r.packets if r else 0),
+                sips=self._pairer.sips, packets=p0 + (r.packets if r else 0),
                 checksum_errors=c0 + (r.checksum_errors if r else 0),
                 dropped_bytes=d0 + (r.dropped_bytes if r else 0),
-                reconnects=self._reconnects, refused_commands=self._refused,
+                reconnects=self._link.reconnects, refused_commands=self._refused,
                 clipped_commands=self._clipped, missed_states=self._missed,
                 baud=self._session.baud if self._session else None,
             )
 
     @property
     def connected(self) -> bool:
-        return self._link_state == "connected"
+        return self._link.state == LinkState.CONNECTED
 
     # ---- commands ----------------------------------------------------------------------------
 
     def vel(self, mm_s: float) -> bool:
         """Translational velocity (VEL, mm/s), held and re-sent."""
         v = self._clip("vel", mm_s, self._lim().trans_max, "mm/s")
-        return self._do(lambda s, now: s.hold(cs.VEL, _round(v), now), motion=True)
+        return self._do(lambda s, now: s.hold(Cmd.VEL, _round(v), now), motion=True)
 
     def rotvel(self, deg_s: float) -> bool:
         """Rotational velocity (RVEL, deg/s, + ccw), held and re-sent."""
         w = self._clip("rotvel", deg_s, self._lim().rot_max, "deg/s")
-        return self._do(lambda s, now: s.hold(cs.RVEL, _round(w), now), motion=True)
+        return self._do(lambda s, now: s.hold(Cmd.RVEL, _round(w), now), motion=True)
 
     def vel_rotvel(self, mm_s: float, deg_s: float) -> bool:
         """VEL and RVEL together (same cycle)."""
@@ -314,9 +297,9 @@ class Robot:
         v = self._clip("vel", mm_s, lim.trans_max, "mm/s")
         w = self._clip("rotvel", deg_s, lim.rot_max, "deg/s")
 
-        def go(s: cs.ClientSession, now: float) -> None:
-            s.hold(cs.VEL, _round(v), now)
-            s.hold(cs.RVEL, _round(w), now)
+        def go(s: ClientSession, now: float) -> None:
+            s.hold(Cmd.VEL, _round(v), now)
+            s.hold(Cmd.RVEL, _round(w), now)
 
         return self._do(go, motion=True)
 
@@ -328,7 +311,7 @@ class Robot:
         left = self._clip("vel2", left_mm_s, wheel_max, "mm/s")
         right = self._clip("vel2", right_mm_s, wheel_max, "mm/s")
         value = vel2_value(left, right, div)
-        return self._do(lambda s, now: s.hold(cs.VEL2, value, now), motion=True)
+        return self._do(lambda s, now: s.hold(Cmd.VEL2, value, now), motion=True)
 
     def wheel_speeds(self, omega_r: float, omega_l: float) -> bool:
         """Wheel angular speeds (rad/s) -> VEL2 with v = R omega (the paper's (30) read backwards)."""
@@ -338,28 +321,28 @@ class Robot:
     def stop(self) -> bool:
         """VEL 0 + RVEL 0 at once (ARIA's stop), then held; motors stay enabled."""
 
-        def go(s: cs.ClientSession, now: float) -> None:
-            s.hold(cs.VEL, 0, now, force=True)
-            s.hold(cs.RVEL, 0, now, force=True)
+        def go(s: ClientSession, now: float) -> None:
+            s.hold(Cmd.VEL, 0, now, force=True)
+            s.hold(Cmd.RVEL, 0, now, force=True)
 
         return self._do(go, motion=False)
 
     def estop(self) -> bool:
         """Emergency stop at maximum deceleration (ESTOP); held setpoints become 0."""
 
-        def go(s: cs.ClientSession, now: float) -> None:
-            s.release(cs.VEL, cs.RVEL, cs.VEL2, cs.ROTATE)
-            s.send(cs.ESTOP, 1, now)
-            s.hold(cs.VEL, 0, now)
-            s.hold(cs.RVEL, 0, now)
+        def go(s: ClientSession, now: float) -> None:
+            s.release(Cmd.VEL, Cmd.RVEL, Cmd.VEL2, Cmd.ROTATE)
+            s.send(Cmd.ESTOP, 1, now)
+            s.hold(Cmd.VEL, 0, now)
+            s.hold(Cmd.RVEL, 0, now)
 
         return self._do(go, motion=False)
 
     def enable(self, on: bool = True) -> bool:
         """Motor power on/off (ENABLE 1/0)."""
 
-        def go(s: cs.ClientSession, now: float) -> None:
-            s.send(cs.ENABLE, 1 if on else 0, now)
+        def go(s: ClientSession, now: float) -> None:
+            s.send(Cmd.ENABLE, 1 if on else 0, now)
             self._motors_wanted = on
             self._enable_seq = self._decoder.seq if self._decoder else 0
 
@@ -371,36 +354,48 @@ class Robot:
         lim = self._lim()
         cmds: list[tuple[int, int]] = []
         for val, cmd, sign, top, what in (
-            (trans_mm_s2, cs.SETA, 1, lim.trans_accel_top, "accel"),
-            (decel_mm_s2, cs.SETA, -1, lim.trans_accel_top, "decel"),
-            (rot_deg_s2, cs.SETRA, 1, lim.rot_accel_top, "rot accel"),
-            (rot_decel_deg_s2, cs.SETRA, -1, lim.rot_accel_top, "rot decel"),
+            (trans_mm_s2, Cmd.SETA, 1, lim.trans_accel_top, "accel"),
+            (decel_mm_s2, Cmd.SETA, -1, lim.trans_accel_top, "decel"),
+            (rot_deg_s2, Cmd.SETRA, 1, lim.rot_accel_top, "rot accel"),
+            (rot_decel_deg_s2, Cmd.SETRA, -1, lim.rot_accel_top, "rot decel"),
         ):
             if val is None:
                 continue
             v = max(1, _round(self._clip(what, abs(val), top, "per s^2")))
             cmds.append((cmd, sign * v))
-        return self._do(lambda s, now: [s.send(c, a, now) for c, a in cmds], motion=False)
+
+        def go_all(s: ClientSession, now: float) -> None:
+            for c, a in cmds:
+                s.send(c, a, now)
+
+        return self._do(go_all, motion=False)
 
     def set_max(self, trans_mm_s: float | None = None, rot_deg_s: float | None = None) -> bool:
         """SETV / SETRV: current maximum speeds (clipped to the tops); later commands clip to these."""
         lim = self._lim()
-        cmds: list[tuple[int, int]] = []
+        trans = rot = None
         if trans_mm_s is not None:
-            lim.trans_max = max(1, _round(self._clip("max vel", abs(trans_mm_s), lim.trans_top, "mm/s")))
-            cmds.append((cs.SETV, int(lim.trans_max)))
+            trans = max(1, _round(self._clip("max vel", abs(trans_mm_s), lim.trans_top, "mm/s")))
         if rot_deg_s is not None:
-            lim.rot_max = max(1, _round(self._clip("max rotvel", abs(rot_deg_s), lim.rot_top, "deg/s")))
-            cmds.append((cs.SETRV, int(lim.rot_max)))
-        return self._do(lambda s, now: [s.send(c, a, now) for c, a in cmds], motion=False)
+            rot = max(1, _round(self._clip("max rotvel", abs(rot_deg_s), lim.rot_top, "deg/s")))
+
+        def go(s: ClientSession, now: float) -> None:
+            if trans is not None:
+                lim.trans_max = trans  # the limits are shared with the I/O thread: changed under the lock
+                s.send(Cmd.SETV, trans, now)
+            if rot is not None:
+                lim.rot_max = rot
+                s.send(Cmd.SETRV, rot, now)
+
+        return self._do(go, motion=False)
 
     def head(self, deg: float) -> bool:
         """Turn to an absolute heading (HEAD, degrees in the firmware's odometry frame, + ccw)."""
         h = _round(math.degrees(math.atan2(math.sin(math.radians(deg)), math.cos(math.radians(deg)))))
 
-        def go(s: cs.ClientSession, now: float) -> None:
-            s.release(cs.RVEL, cs.VEL2, cs.ROTATE)
-            s.send(cs.HEAD, h, now)
+        def go(s: ClientSession, now: float) -> None:
+            s.release(Cmd.RVEL, Cmd.VEL2, Cmd.ROTATE)
+            s.send(Cmd.HEAD, h, now)
 
         return self._do(go, motion=True)
 
@@ -408,9 +403,9 @@ class Robot:
         """Drive a distance (MOVE, mm, + forward) at up to the SETV speed; PULSE keeps the link alive."""
         d = _round(self._clip("move", mm, MOVE_LIMIT_MM, "mm"))
 
-        def go(s: cs.ClientSession, now: float) -> None:
-            s.release(cs.VEL, cs.RVEL, cs.VEL2, cs.ROTATE)
-            s.send(cs.MOVE, d, now)
+        def go(s: ClientSession, now: float) -> None:
+            s.release(Cmd.VEL, Cmd.RVEL, Cmd.VEL2, Cmd.ROTATE)
+            s.send(Cmd.MOVE, d, now)
 
         return self._do(go, motion=True)
 
@@ -418,9 +413,9 @@ class Robot:
         """Rotational velocity via ROTATE (ArCommands: a duplicate of RVEL), held and re-sent."""
         w = self._clip("rotate", deg_s, self._lim().rot_max, "deg/s")
 
-        def go(s: cs.ClientSession, now: float) -> None:
-            s.release(cs.RVEL, cs.VEL2)
-            s.hold(cs.ROTATE, _round(w), now)
+        def go(s: ClientSession, now: float) -> None:
+            s.release(Cmd.RVEL, Cmd.VEL2)
+            s.hold(Cmd.ROTATE, _round(w), now)
 
         return self._do(go, motion=True)
 
@@ -432,17 +427,18 @@ class Robot:
 
     def _params(self) -> RobotParams:
         if self.params is None:
-            raise LinkError(f"not connected to {self.robot} (command refused, not queued)")
+            raise NotConnected(f"not connected to {self.robot} (command refused, not queued)")
         return self.params
 
     @property
     def limits(self) -> MotionLimits:
-        """A copy of the limits in force (LinkError when not connected)."""
-        return replace(self._lim())
+        """A copy of the limits in force (NotConnected before the first connect)."""
+        with self._lock:
+            return replace(self._lim())
 
     def _lim(self) -> MotionLimits:
         if self._limits is None:
-            raise LinkError(f"not connected to {self.robot} (command refused, not queued)")
+            raise NotConnected(f"not connected to {self.robot} (command refused, not queued)")
         return self._limits
 
     def _clip(self, what: str, value: float, limit: float, unit: str) -> float:
@@ -457,12 +453,12 @@ class Robot:
             return clipped
         return value
 
-    def _do(self, fn: Any, motion: bool) -> bool:
+    def _do(self, fn: Callable[[ClientSession, float], None], motion: bool) -> bool:
         with self._lock:
             sess = self._session
-            if self._link_state != "connected" or sess is None or not sess.connected:
-                raise LinkError(
-                    f"not connected to {self.robot} ({self._link_state}; command refused, not queued)")
+            if self._link.state != LinkState.CONNECTED or sess is None or not sess.connected:
+                raise NotConnected(
+                    f"not connected to {self.robot} ({self._link.state}; command refused, not queued)")
             if motion:
                 why = self._motion_blocked()
                 if why:
@@ -487,15 +483,16 @@ class Robot:
     # ---- I/O thread --------------------------------------------------------------------------
 
     def _start_session(self, first: bool) -> None:
-        assert self._tcp_target is not None
-        addr = self._tcp_target
-        transport = open_transport(addr, connect_timeout=self.tcp_connect_timeout_s)
-        p = self._fixed_params
+        """Open a transport (outside the lock: it may block) and start a fresh session on it."""
+        ep = self.endpoint
+        transport = ep.open(self.options.tcp_connect_timeout_s)
+        p = self.options.params
+        enc = self.options.encoder
         opts = cs.SessionOptions(
-            serial=addr.kind == "serial", baud=addr.baud,
+            serial=ep.serial, baud=ep.baud,
             switch_to_baud=p.client.switch_to_baud if p else 0,
             request_io=False,
-            request_encoder=self._want_encoder if self._want_encoder is not None else True,
+            request_encoder=enc if enc is not None else True,
             sim_stat=self._want_sim_stat, lockstep=self._want_lockstep,
             enable_motors=self._motors_wanted,
         )
@@ -505,16 +502,14 @@ class Robot:
                 p0, c0, d0 = self._prev_counters
                 self._prev_counters = (p0 + r.packets, c0 + r.checksum_errors, d0 + r.dropped_bytes)
             self._transport = transport
-            self._session = cs.ClientSession(opts, self._timing)
+            self._session = ClientSession(opts, self._timing)
             self._session.start(time.monotonic())
-            self._link_state = "connecting"
+            self._link.connecting()
             self._connected_evt = False
             self._connect_error = None
-            self._pending = None
-            self._fresh_enc = self._fresh_truth = self._pend_enc = self._pend_truth = None
-            if not first:
-                if self._decoder is not None:
-                    self._decoder.resync()  # the first SIP decides whether the motion carries over
+            self._pairer.restart()
+            if not first and self._decoder is not None:
+                self._decoder.resync()  # the first SIP decides whether the motion carries over
 
     def _wait_connected(self, timeout: float) -> None:
         deadline = time.monotonic() + timeout
@@ -533,12 +528,13 @@ class Robot:
 
     def _run(self) -> None:
         sel = selectors.DefaultSelector()
-        registered: Any = None
+        registered: Transport | None = None
         try:
             while not self._stop.is_set():
                 tr = self._transport
                 if tr is None:
-                    if not self._reconnect_loop():
+                    if not self._link.reconnect(lambda: self._start_session(first=False), self._stop.wait,
+                                                self.robot):
                         break
                     continue
                 if registered is not tr:
@@ -551,8 +547,8 @@ class Robot:
                         continue
                     registered = tr
                 sess0 = self._session
-                idle = (self._pending is None and sess0 is not None and sess0.state == "connected"
-                        and self._link_state == "connected")
+                idle = (not self._pairer.pending and sess0 is not None and sess0.connected
+                        and self._link.state == LinkState.CONNECTED)
                 ready = sel.select(IDLE_POLL_S if idle else POLL_S)
                 with self._cond:
                     if self._transport is not tr or self._session is None:
@@ -571,10 +567,9 @@ class Robot:
                     except LinkError as exc:
                         self._lost(str(exc))
                         continue
-                    if self._pending is not None and now - self._pending_t > EXTRAS_WAIT_S:
-                        self._finalize_pending()
-                    if sess.closed and self._link_state != "connecting":
-                        self._link_state = "closed"
+                    self._deliver(self._pairer.due(now))
+                    if sess.closed and self._link.state != LinkState.CONNECTING:
+                        self._link.closed()
                         self._cond.notify_all()
                         break
         finally:
@@ -603,11 +598,14 @@ class Robot:
             elif isinstance(ev, cs.Identified):
                 self._on_identified(ev, now)
             elif isinstance(ev, cs.Connected):
-                self._on_connected(ev, now)
+                self._on_connected(ev)
             elif isinstance(ev, cs.HandshakeFailed):
                 self._connect_error = UnavailableError(f"{self.robot}: {ev.reason}")
                 self._close_transport()
-                self._link_state = "closed" if not self._reconnecting() else "lost"
+                if self._link.may_reconnect:
+                    self._link.state = LinkState.LOST
+                else:
+                    self._link.closed()
                 self._cond.notify_all()
             elif isinstance(ev, cs.SetBaud):
                 assert self._transport is not None
@@ -623,44 +621,44 @@ class Robot:
                     self._close_transport()
                     self._cond.notify_all()
 
-    def _reconnecting(self) -> bool:
-        return self.info is not None and self.auto_reconnect
-
     def _on_identified(self, ev: cs.Identified, now: float) -> None:
         sess = self._session
         assert sess is not None
-        if self._fixed_params is not None:
-            params = self._fixed_params
+        if self.options.params is not None:
+            params = self.options.params
         else:
+            assert self._param_sets is not None  # loaded by connect(), before this thread started
             try:
-                params = params_for_subclass(ev.subclass)
+                params = self._param_sets.for_subclass(ev.subclass)
             except ConfigError as exc:
                 self._connect_error = ConfigError(f"{self.robot}: robot {ev.name!r}: {exc}")
                 sess.close(now, "unknown subclass")
                 return
         self.params = params
-        want_enc = params.client.request_encoder_packets if self._want_encoder is None else self._want_encoder
+        enc = self.options.encoder
+        want_enc = params.client.request_encoder_packets if enc is None else enc
         sess.opt = replace(
             sess.opt, request_io=False, request_encoder=want_enc,
             switch_to_baud=params.client.switch_to_baud if sess.opt.serial else 0,
         )
         log.info("%s: %s (%s / %s)", self.robot, ev.name, ev.robot_class, ev.subclass)
 
-    def _on_connected(self, ev: cs.Connected, now: float) -> None:
+    def _on_connected(self, ev: cs.Connected) -> None:
         params = self.params
-        assert params is not None
+        assert params is not None and self._session is not None
         cfg = ev.config
         c = params.client
         ticks = float(cfg.ticks_mm) if cfg is not None and cfg.ticks_mm > 0 else c.ticks_mm
         if self._decoder is None:
-            self._decoder = StateDecoder(c, self.pose_source)
+            self._decoder = StateDecoder(c, self.options.pose_source)
         if self._odom is None:
             self._odom = EncoderOdometry(ticks, params.physical.half_track_m)
         else:
             self._odom.ticks_per_mm = ticks
         self._limits = motion_limits(params, cfg)
+        self._pairer.expect(encoder=self._session.opt.request_encoder, sim_stat=self._session.opt.sim_stat)
         serial = cfg.serial if cfg is not None and cfg.serial else None
-        rid = self._robot_id or (serial or ev.name or "robot").lower()
+        rid = self.options.robot_id or (serial or ev.name or "robot").lower()
         self.info = RobotInfo(self.robot, rid, ev.name, ev.robot_class, ev.subclass, serial, cfg, params,
                               ev.lockstep, ev.baud, ticks)
         if self._want_lockstep and not ev.lockstep:
@@ -670,92 +668,55 @@ class Robot:
                      self.robot, cfg.firmware_version, cfg.serial, cfg.ticks_mm, cfg.rev_count,
                      cfg.sip_cycle, cfg.watchdog)
         self._enable_seq = self._decoder.seq
-        if self._link_state in ("connecting", "lost") and self.latest is not None:
-            self._reconnects += 1
-            log.warning("%s: reconnected (%d)", self.robot, self._reconnects)
-        self._link_state = "connected"
+        if self._link.connected(had_state=self.latest is not None):
+            log.warning("%s: reconnected (%d)", self.robot, self._link.reconnects)
         self._connected_evt = True
-        self._loss_unreported = False
         self._cond.notify_all()
 
     def _on_packet(self, ev: cs.PacketReceived) -> None:
-        if self._link_state != "connected":
+        if self._link.state != LinkState.CONNECTED:
             return
         pt = ev.ptype
         try:
             if cs.is_sip(pt):
                 sip = StandardSip.decode(ev.body)
-                if self._pending is not None:
-                    self._finalize_pending()
-                self._pending = (sip, ev.body, ev.now)
-                self._pending_t = ev.now
-                self._sips += 1
                 self._last_sip_t = ev.now
                 self._rate.add(ev.now)
-                if not self._extras_after:  # this server sends ENCODER/SIMSTAT before the SIP
-                    self._pend_enc, self._pend_truth = self._fresh_enc, self._fresh_truth
-                self._fresh_enc = self._fresh_truth = None
-            elif pt == cs.T_ENCODER:
+                out = self._pairer.sip(sip, ev.body, ev.now)
+            elif pt == ENCODER_TYPE:
                 enc = EncoderPacket.decode(ev.body)
-                self._seen_enc = True
-                self._on_extra("enc", (enc.left, enc.right))
-            elif pt == cs.T_SIMSTAT:
-                self._seen_sim = True
-                self._on_extra("truth", truth_from_simstat(SimStat.decode(ev.body)))
+                out = self._pairer.encoder(enc.left, enc.right)
+            elif pt == SIMSTAT_TYPE:
+                out = self._pairer.sim_stat(truth_from_simstat(SimStat.decode(ev.body)))
             else:
                 return
         except ValueError as exc:  # ProtocolError: a malformed packet is counted, not fatal
             self._warn.warn("bad-packet", f"{self.robot}: ignoring malformed packet 0x{pt:02X}: {exc}")
             return
-        if self._pending is not None and self._extras_complete():
-            self._finalize_pending()
+        self._deliver(out)
 
-    def _on_extra(self, kind: str, value: Any) -> None:
-        """ENCODER/SIMSTAT belong to the SIP they follow (ARCOS, lockstep) or, if sent first, precede."""
-        if self._pending is not None:
-            self._extras_after = True
-            if kind == "enc":
-                self._pend_enc = value
-            else:
-                self._pend_truth = value
-        elif self._extras_after:
-            if kind == "enc" and self._odom is not None:
-                self._odom.update(*value)  # late companion: keep the odometry, skip the pairing
-        elif kind == "enc":
-            self._fresh_enc = value
-        else:
-            self._fresh_truth = value
-
-    def _extras_complete(self) -> bool:
-        sess = self._session
-        if sess is None:
-            return True
-        early = self._sips <= 5  # until a stream has shown up, give it a few cycles to do so
-        want_enc = sess.opt.request_encoder and (self._seen_enc or early)
-        want_sim = sess.opt.sim_stat and (self._seen_sim or early)
-        return ((not want_enc or self._pend_enc is not None)
-                and (not want_sim or self._pend_truth is not None))
-
-    def _finalize_pending(self) -> None:
-        assert self._pending is not None and self._decoder is not None
-        sip, raw, t = self._pending
-        self._pending = None
-        enc, truth = self._pend_enc, self._pend_truth
-        self._pend_enc = self._pend_truth = None
-        enc_pose = None
-        if self._decoder.after_reconnect(sip) and self._odom is not None:
-            self._odom.resync()  # the firmware restarted: its tick counters did too
-        if enc is not None and self._odom is not None:
-            enc_pose = self._odom.update(*enc)
-        elif self._odom is not None and self._seen_enc:
-            enc_pose = self._odom.pose
-        st = self._decoder.decode(sip, raw, t, enc, enc_pose, truth)
-        self.latest = st
-        if len(self._queue) >= self._queue_size:
-            self._queue.popleft()
-            self._missed += 1
-        self._queue.append(st)
-        self._cond.notify_all()
+    def _deliver(self, items: list[Cycle | LateEncoder]) -> None:
+        """Paired cycles become states (odometry, decoder, queue); late encoders feed the odometry."""
+        for item in items:
+            if isinstance(item, LateEncoder):
+                if self._odom is not None:
+                    self._odom.update(item.left, item.right)  # keep the odometry, skip the pairing
+                continue
+            assert self._decoder is not None
+            enc_pose = None
+            if self._decoder.after_reconnect(item.sip) and self._odom is not None:
+                self._odom.resync()  # the firmware restarted: its tick counters did too
+            if item.encoder is not None and self._odom is not None:
+                enc_pose = self._odom.update(*item.encoder)
+            elif self._odom is not None and self._pairer.seen_encoder:
+                enc_pose = self._odom.pose
+            st = self._decoder.decode(item.sip, item.raw, item.t, item.encoder, enc_pose, item.truth)
+            self.latest = st
+            if len(self._queue) >= self.options.queue_size:
+                self._queue.popleft()
+                self._missed += 1
+            self._queue.append(st)
+            self._cond.notify_all()
 
     def _baud_sweep(self, ev: cs.SendAtBauds) -> None:
         tr = self._transport
@@ -769,33 +730,27 @@ class Robot:
 
     def _lost(self, reason: str) -> None:
         with self._cond:
-            if self._link_state in ("lost", "closed") and self._transport is None:
+            if self._link.state in (LinkState.LOST, LinkState.CLOSED) and self._transport is None:
                 return
-            was_connected = self._link_state == "connected"
+            was_connected = self._link.state == LinkState.CONNECTED
             if not was_connected and self._reopen_after_stale_close(reason):
                 return
-            if self._pending is not None:
-                self._finalize_pending()
+            self._deliver(self._pairer.flush())
             self._close_transport()
-            if not was_connected and not self._reconnecting():
+            if not self._link.lost(reason):
                 self._connect_error = self._connect_error or UnavailableError(f"{self.robot}: {reason}")
-                self._link_state = "closed"
-            else:
-                self._link_state = "lost"
-                if was_connected:
-                    self._loss_reason = reason
-                    self._loss_unreported = True
-                    if self.latest is not None:
-                        self.latest = replace(self.latest, stale=True)
-                    log.warning("%s: link lost: %s", self.robot, reason)
+            elif was_connected:
+                if self.latest is not None:
+                    self.latest = replace(self.latest, stale=True)
+                log.warning("%s: link lost: %s", self.robot, reason)
             self._cond.notify_all()
 
     def _reopen_after_stale_close(self, reason: str) -> bool:
         """Mid-handshake we CLOSEd a server that looked still open (spec 2.7); a TCP server then
         ends the connection, as the emulator and MobileSim do. Connect again instead of failing."""
-        sess, target = self._session, self._tcp_target
-        if (sess is None or not sess.stale_closes or target is None or target.kind != "tcp"
-                or self._handshake_reopens >= 3):
+        sess = self._session
+        if (sess is None or not sess.stale_closes or not self.endpoint.reopen_after_stale_close
+                or self._handshake_reopens >= HANDSHAKE_REOPENS):
             return False
         self._handshake_reopens += 1
         self._close_transport()
@@ -811,40 +766,13 @@ class Robot:
         if tr is not None:
             tr.close()
 
-    def _reconnect_loop(self) -> bool:
-        """Called by the I/O thread with no transport: reconnect with backoff, or end the thread."""
-        if not self.auto_reconnect or self.info is None or self._link_state == "closed":
-            with self._cond:
-                if self._link_state != "lost":
-                    self._link_state = "closed"
-                self._cond.notify_all()
-            return False
-        delay = self.reconnect_initial_s
-        attempts = 0
-        while not self._stop.is_set():
-            if self._stop.wait(delay):
-                return False
-            attempts += 1
-            try:
-                self._start_session(first=False)
-                return True
-            except UnavailableError as exc:
-                log.info("%s: reconnect attempt %d failed: %s", self.robot, attempts, exc)
-            if self.max_reconnect_attempts and attempts >= self.max_reconnect_attempts:
-                with self._cond:
-                    self._link_state = "closed"
-                    self._cond.notify_all()
-                return False
-            delay = min(delay * 2, self.reconnect_max_s)
-        return False
-
 
 def _round(x: float) -> int:
     """ARIA's rounding (floor(x + 0.49)), as the firmware units are integers."""
     return int(math.floor(x + 0.49))
 
 
-def motion_limits(params: RobotParams, cfg: Any | None) -> MotionLimits:
+def motion_limits(params: RobotParams, cfg: ConfigPacket | None) -> MotionLimits:
     """The limits a robot with these parameters and CONFIG packet (or None) enforces."""
     c = params.client
     if cfg is not None and cfg.trans_vel_top > 0 and cfg.rot_vel_top > 0:
@@ -855,4 +783,4 @@ def motion_limits(params: RobotParams, cfg: Any | None) -> MotionLimits:
         ra = float(cfg.rot_accel_top) if cfg.rot_accel_top > 0 else c.max_rot_accel_deg_s2
         return MotionLimits(tt, rt, tm, rm, ta, ra)
     return MotionLimits(c.max_velocity_mm_s, c.max_rot_velocity_deg_s, c.max_velocity_mm_s,
-                   c.max_rot_velocity_deg_s, c.max_accel_mm_s2, c.max_rot_accel_deg_s2)
+                        c.max_rot_velocity_deg_s, c.max_accel_mm_s2, c.max_rot_accel_deg_s2)

@@ -20,7 +20,7 @@ import time
 from dataclasses import dataclass, field
 
 from controller.metrics import PAPER_BAR
-from controller.runner import run_tracking
+from patrolbot.app.runner import run_tracking
 from patrolbot.errors import LinkError, UnavailableError
 from patrolbot.params import load_robot_params
 from patrolbot.robot import Robot
@@ -109,8 +109,8 @@ def tracking_row(label: str, scenario: str, overrides: list[str], runs: int, rea
             row.degraded_safe += 1
         if not safe:
             row.unsafe += 1
-        if res.aborted and res.reason and res.reason.split(":")[0] not in row.reasons:
-            row.reasons.append(res.reason.split(":")[0])
+        if res.abort is not None and str(res.abort) not in row.reasons:
+            row.reasons.append(str(res.abort))  # the kind (stale, link, ...), not the message text
     return row
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from controller.metrics import PAPER_BAR, versus_bar
-from controller.runner import run_tracking
+from patrolbot.app.runner import run_tracking
 
 FIG9 = (0.3, 0.3, 0.0)
 

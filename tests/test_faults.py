@@ -15,7 +15,7 @@ from helpers_faults import Tap
 from minimal_client import MinimalClient
 
 from controller.metrics import versus_bar
-from controller.runner import run_tracking
+from patrolbot.app.runner import run_tracking
 from patrolbot.errors import LinkError, UsageError
 from patrolbot.params import load_robot_params
 from patrolbot.protocol.commands import Cmd, decode_command
@@ -122,7 +122,7 @@ def test_fig5_meets_the_paper_bar_under_10pct_loss_or_1pct_corruption(scenario, 
     seen = {}
 
     def on_connected(robot):
-        seen["link"] = robot._sim.server.endpoint(0).link
+        seen["link"] = robot.endpoint.server.endpoint(0).link
         seen["robot"] = robot
 
     res = run_tracking(f"sim://{scenario}", "fig5", on_connected=on_connected)
@@ -305,7 +305,8 @@ def test_crash_refuses_connections_then_restarts_on_the_same_port_in_power_on_st
 # ---- plant faults -----------------------------------------------------------------------------
 
 def test_wheel_stall_sets_the_stall_bit_and_pivots_on_the_blocked_wheel():
-    with Robot("sim://fault-stall", sim_overrides=["faults.stall_at_s=1.0", "faults.stall_for_s=2.0"],
+    with Robot("sim://fault-stall",
+               transport_options={"overrides": ["faults.stall_at_s=1.0", "faults.stall_for_s=2.0"]},
                connect_timeout_s=5.0) as robot:
         robot.vel(300)
         states = [robot.next_state(timeout=2.0) for _ in range(40)]

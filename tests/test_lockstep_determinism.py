@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from controller.runner import run_tracking
+from patrolbot.app.runner import run_tracking
 
 
 @pytest.mark.parametrize("scenario", ["latency", "slip"])

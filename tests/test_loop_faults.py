@@ -13,8 +13,8 @@ import pytest
 
 from controller.laws import make_law
 from controller.loop import LoopConfig, TrackingLoop
-from controller.runner import run_tracking
 from controller.trajectory import load_trajectory
+from patrolbot.app.runner import run_tracking
 from patrolbot.params import load_robot_params
 from patrolbot.protocol.commands import Cmd, decode_command
 from patrolbot.protocol.framing import PacketReader

@@ -23,13 +23,14 @@ import pytest
 from controller.laws import State, make_law
 from controller.metrics import TABLE2_KEYS, MetricsAccumulator
 from controller.trajectory import load_trajectory
+from patrolbot.app.report import make_report
 from patrolbot.cli import main as cli_main
 from patrolbot.errors import IOFailure, UsageError
 from patrolbot.telemetry import records as rec
 from patrolbot.telemetry.bus import TelemetryBus
 from patrolbot.telemetry.mcap_log import McapLogger
 from patrolbot.telemetry.recover import recover
-from patrolbot.telemetry.report import load_run, make_report, pair_index
+from patrolbot.telemetry.runlog import load_run, pair_index
 from tests.plant_ideal import LagPlant, place
 
 ROBOT = "emu0001"

@@ -57,8 +57,8 @@ def test_report_json_equals_run_json_exactly(run_log, tmp_path):
 
 
 def test_report_via_make_report_on_recovered_copy(run_log, tmp_path):
+    from patrolbot.app.report import make_report
     from patrolbot.telemetry.recover import recover
-    from patrolbot.telemetry.report import make_report
 
     log, ran = run_log
     out = recover(log, tmp_path / "copy.mcap")  # a finished input is copied record by record
@@ -68,7 +68,7 @@ def test_report_via_make_report_on_recovered_copy(run_log, tmp_path):
 
 def test_report_on_a_truncated_copy(run_log, tmp_path):
     """A run killed mid-way leaves an unfinished file: the report reads its prefix and says so."""
-    from patrolbot.telemetry.report import make_report
+    from patrolbot.app.report import make_report
 
     log, ran = run_log
     data = log.read_bytes()

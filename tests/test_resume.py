@@ -11,9 +11,9 @@ import math
 import pytest
 from helpers_faults import Tap
 
-from controller.runner import run_tracking
 from controller.trajectories.shapes import circle
 from controller.trajectory import TrajLimits
+from patrolbot.app.runner import run_tracking
 from patrolbot.errors import ConfigError
 from patrolbot.params import load_robot_params
 from patrolbot.protocol.commands import Cmd

@@ -14,10 +14,10 @@ from pathlib import Path
 import pytest
 
 from controller.metrics import TABLE2_KEYS
-from controller.runner import run_tracking
+from patrolbot.app.runner import run_tracking
 from patrolbot.cli import main as cli_main
 from patrolbot.telemetry.mcap_log import is_finished, log_info
-from patrolbot.telemetry.report import load_run
+from patrolbot.telemetry.runlog import load_run
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 SHORT = """kind: spline

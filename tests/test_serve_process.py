@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -11,7 +12,18 @@ import threading
 import time
 
 import pytest
-from helpers_serve import RID, Collector, Emulator, client, endpoint, free_port, latest, put_json, wait_until
+from helpers_serve import (
+    RID,
+    Collector,
+    Emulator,
+    client,
+    endpoint,
+    free_port,
+    latest,
+    payloads,
+    put_json,
+    wait_until,
+)
 
 from patrolbot.protocol.commands import Cmd
 from patrolbot.sdnotify import Notifier
@@ -142,3 +154,46 @@ def test_notifier_rate_limits_watchdog_and_is_silent_without_systemd(tmp_path):
         assert gone.ready() is False and gone.errors == 1  # never raises
     finally:
         sock.close()
+
+
+def test_cancelled_run_is_published_and_logged_as_cancelled(tmp_path):
+    # a real `patrolbot serve`: cmd/run, then cmd/cancel; the summary on Zenoh and in the MCAP
+    # file, and the log lines, say "cancelled" (not a SIGINT the process never got)
+    emu = Emulator()
+    ep = endpoint(free_port())
+    log = tmp_path / "serve.mcap"
+    proc = serve(emu.url, ep, "--log", str(log))
+    sess = client(ep, mode="peer")
+    try:
+        col = Collector(sess, f"patrolbot/{RID}/**")
+        assert wait_until(lambda: latest(col, "state/pose") is not None, 15.0), "no state from serve"
+        put_json(sess, f"{CMD}/run", {"trajectory": "circle"})
+        assert wait_until(lambda: emu.speed()[0] > 0.1, 10.0), "the run did not start moving"
+        put_json(sess, f"{CMD}/cancel", {})
+        assert wait_until(lambda: latest(col, "control/summary") is not None, 10.0), "no run summary"
+        summary = latest(col, "control/summary")
+        assert wait_until(lambda: any(p["message"].startswith("trajectory run finished")
+                                      for p in payloads(col, "log")), 5.0)
+        messages = [p["message"] for p in payloads(col, "log")]
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(timeout=10)
+        err = proc.stderr.read().decode()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        sess.close()
+        emu.stop()
+    assert rc == 0 and "Traceback" not in err, err
+    assert summary["aborted"] is True and summary["reason"] == "cancelled"
+    assert summary["abort"] == "cancelled" and summary["interrupted"] is None
+    assert "trajectory run cancelled (cmd/cancel)" in messages
+    finished = [m for m in messages if m.startswith("trajectory run finished")]
+    assert len(finished) == 1 and finished[0].startswith("trajectory run finished: circle / smc, "
+                                                         "aborted: cancelled"), finished
+    assert not any("interrupted" in m or "SIGINT" in m for m in messages), messages
+    # the same records in the finished MCAP log
+    assert is_finished(log)
+    logged = [json.loads(m.data) for m in iter_log(log) if m.topic == f"patrolbot/{RID}/control/summary"]
+    assert len(logged) == 1 and logged[0]["reason"] == "cancelled" and logged[0]["abort"] == "cancelled"
+    lines = [json.loads(m.data)["message"] for m in iter_log(log) if m.topic == f"patrolbot/{RID}/log"]
+    assert any(m.startswith("trajectory run finished: circle / smc, aborted: cancelled") for m in lines)

@@ -19,7 +19,7 @@ import time
 
 import pytest
 
-from controller.runner import run_tracking
+from patrolbot.app.runner import run_tracking
 from patrolbot.params import load_robot_params
 from patrolbot.protocol.commands import Cmd, decode_command
 from patrolbot.protocol.framing import PacketReader

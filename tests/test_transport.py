@@ -13,18 +13,19 @@ from patrolbot.errors import LinkError, UnavailableError, UsageError
 from patrolbot.transport import SerialTransport, TcpTransport, parse_robot
 
 
-@pytest.mark.parametrize("s,kind,expect", [
-    ("/dev/ttyUSB0", "serial", {"path": "/dev/ttyUSB0", "baud": 9600}),
-    ("serial:///dev/ttyUSB0?baud=38400", "serial", {"path": "/dev/ttyUSB0", "baud": 38400}),
-    ("tcp://127.0.0.1:8101", "tcp", {"host": "127.0.0.1", "port": 8101}),
-    ("tcp://robot.local:8102", "tcp", {"host": "robot.local", "port": 8102}),
-    ("sim://", "sim", {"scenario": ""}),
-    ("sim://case-b", "sim", {"scenario": "case-b"}),
-    ("spy:///dev/ttyUSB0", "serial", {"path": "spy:///dev/ttyUSB0", "url": True}),
+@pytest.mark.parametrize("s,scheme,kind,expect", [
+    ("/dev/ttyUSB0", "serial", "serial", {"path": "/dev/ttyUSB0", "baud": 9600}),
+    ("serial:///dev/ttyUSB0?baud=38400", "serial", "serial", {"path": "/dev/ttyUSB0", "baud": 38400}),
+    ("tcp://127.0.0.1:8101", "tcp", "tcp", {"host": "127.0.0.1", "port": 8101}),
+    ("tcp://robot.local:8102", "tcp", "tcp", {"host": "robot.local", "port": 8102}),
+    ("sim://", "sim", "tcp", {"target": ""}),
+    ("sim://case-b", "sim", "tcp", {"target": "case-b"}),
+    ("spy:///dev/ttyUSB0", "spy", "serial", {"path": "spy:///dev/ttyUSB0", "url": True}),
+    ("rfc2217://10.0.0.5:4001", "rfc2217", "serial", {"path": "rfc2217://10.0.0.5:4001", "url": True}),
 ])
-def test_parse_robot(s, kind, expect):
+def test_parse_robot(s, scheme, kind, expect):
     a = parse_robot(s)
-    assert a.kind == kind
+    assert (a.scheme, a.kind) == (scheme, kind)
     for k, v in expect.items():
         assert getattr(a, k) == v
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Protocol
 
-from ..gains import LAW_GAINS, check_gains, load_gains
+from ..gains import LAW_GAINS, Gains, check_gains, load_gains
 from ..trajectories.reference import TS_DEFAULT, RefSample
 from .base import ControlOutput, LawParams, State, error_rates, tracking_errors, wrap
 from .kanayama import Kanayama
@@ -22,6 +22,7 @@ LAW_NAMES = tuple(LAWS)
 
 class Law(Protocol):
     name: str
+    g: Gains  # the gains it runs with
 
     def reset(self, v0: float = 0.0, w0: float = 0.0) -> None: ...
 

@@ -284,8 +284,9 @@ def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: flo
     before_connect() just before the handshake. params: RobotParams given to the driver and the law
     (None: chosen from the robot's subclass, as `patrolbot run` does).
     """
-    from controller.runner import run_tracking
     from patrolbot.robot import Robot
+
+    from ..app.runner import run_tracking
 
     log = CycleLog()
     rob = Robot(url, lockstep=lockstep, link_timeout_s=0.5, connect_timeout_s=15.0, params=params)

@@ -32,7 +32,7 @@ QUICK = (("fig5",), ("nominal", "init (0.3, 0.3, 0)"))
 
 def _one(job: tuple[str, str, str]) -> dict[str, Any]:
     """One run (in a worker process): metrics vs the estimate and vs ground truth."""
-    from controller.runner import run_tracking
+    from ..app.runner import run_tracking
 
     traj, cond, ctrl = job
     scenario, ie = CONDITIONS[cond]

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import UsageError
+
+if TYPE_CHECKING:
+    from ..robot import Robot
 
 ROBOT_HELP = (
     "robot string: /dev/ttyUSB0, serial:///dev/ttyUSB0?baud=38400, tcp://HOST:PORT, "
@@ -33,9 +36,12 @@ def add_robot_argument(parser: argparse.ArgumentParser, *, positional: bool = Tr
                         help="link lost after S seconds without a SIP (default 0.5)")
 
 
-def open_robot_from_args(args: argparse.Namespace, **kwargs: Any):
+def open_robot_from_args(args: argparse.Namespace, **kwargs: Any) -> Robot:
     """Create and connect a `Robot` from the arguments of `add_robot_argument` (extra kwargs passed on)."""
+    from ..app import simlink
     from ..robot import Robot
+
+    simlink.register()  # sim:// works from a source checkout too, without the installed entry point
 
     timeout = float(args.timeout)
     if not math.isfinite(timeout) or timeout <= 0:
@@ -50,12 +56,3 @@ def open_robot_from_args(args: argparse.Namespace, **kwargs: Any):
     )
     robot.connect()
     return robot
-
-
-def config_dict(config: Any) -> dict[str, Any] | None:
-    """A CONFIG packet as a plain JSON-able dict (None stays None)."""
-    if config is None:
-        return None
-    import dataclasses
-
-    return {k: v for k, v in dataclasses.asdict(config).items()}

@@ -133,7 +133,7 @@ def _zenoh(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from controller.runner import run_tracking
+    from ..app.runner import run_tracking
 
     out = Path(args.out) if args.out else Path.cwd() / time.strftime("patrolbot-demo-%Y%m%d-%H%M%S")
     try:
@@ -195,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
 def _plots(out: Path, results: list[tuple[DemoRun, dict[str, Any]]]) -> dict[str, list[str]]:
     """Plots of each log via patrolbot.telemetry.report (Figs. 7-9 and the surfaces)."""
     try:
-        from ..telemetry.report import make_report
+        from ..app.report import make_report
     except ImportError:  # the report part is optional here
         return {}
     plots: dict[str, list[str]] = {}

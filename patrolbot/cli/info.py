@@ -7,7 +7,8 @@ import json
 import sys
 
 from ..errors import LinkError
-from ._common import add_robot_argument, config_dict, open_robot_from_args
+from ..telemetry.adapters import config_dict
+from ._common import add_robot_argument, open_robot_from_args
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

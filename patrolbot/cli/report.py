@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..telemetry.report import format_table, make_report
+    from ..app.report import format_table, make_report
 
     result = make_report(args.file, args.out, robot=args.robot, plots=not args.no_plots)
     for f in result["plots"]:

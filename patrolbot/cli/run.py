@@ -119,7 +119,7 @@ def zenoh_sinks(args: argparse.Namespace, process: str = "run"):
 
 
 def run(args: argparse.Namespace) -> int:
-    from controller.runner import run_tracking
+    from ..app.runner import run_tracking
 
     if not (math.isfinite(args.settle) and args.settle >= 0):
         raise UsageError(f"--settle must be >= 0 seconds, got {args.settle}")
@@ -129,8 +129,6 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.resume) and args.resume >= 0):
         raise UsageError(f"--resume must be >= 0 seconds, got {args.resume}")
     ie = parse_initial_error(args.initial_error)
-    if args.realtime and not (args.robot.startswith("sim://") or args.scenario):
-        pass  # real robots always run in real time; the flag is harmless there
     result = run_tracking(
         args.robot, args.trajectory, controller=args.controller, gains=args.gains, initial_error=ie,
         pose_source=args.pose_source, command=args.command_mode, settle_s=args.settle,

@@ -14,10 +14,13 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ..errors import LinkError, PatrolbotError, UnavailableError
-from ..robot import MotionLimits
+from ..errors import LinkError, NotConnected, PatrolbotError, UnavailableError
+from ..link import Backoff
+from ..robot import MotionLimits, Robot, RobotInfo
+from ..sdnotify import Notifier
+from ..state import LinkHealth, RobotState
 from ..telemetry import records as rec
 from ..telemetry.bus import TelemetryBus
 from .commands import (
@@ -34,6 +37,11 @@ from .commands import (
     decode_payload,
     parse_command,
 )
+
+if TYPE_CHECKING:  # imported where they are used: a service without runs or logs loads neither
+    from controller.trajectory import Reference
+
+    from ..telemetry.mcap_log import McapLogger
 
 log = logging.getLogger("patrolbot.serve")
 
@@ -99,9 +107,10 @@ def robot_limits(limits: MotionLimits, options: ServiceOptions) -> tuple[float, 
 class RobotService:
     """One robot served on `patrolbot/<robot>/...`. `serve()` blocks; `request_stop()` ends it."""
 
-    def __init__(self, open_robot: Callable[[], Any], options: ServiceOptions | None = None, *,
+    def __init__(self, open_robot: Callable[[], Robot], options: ServiceOptions | None = None, *,
                  zenoh_session: Callable[[], Any] | None = None, log_path: str | None = None,
-                 robot_id: str | None = None, notifier: Any = None, trajectory_runs: bool = True) -> None:
+                 robot_id: str | None = None, notifier: Notifier | None = None,
+                 trajectory_runs: bool = True) -> None:
         """`open_robot()` returns a connected Robot (UnavailableError if it cannot);
         `zenoh_session()` opens the session (or returns None: no Zenoh); `trajectory_runs=False`
         refuses cmd/run."""
@@ -113,10 +122,10 @@ class RobotService:
         self.notifier = notifier
         self.trajectory_runs = trajectory_runs
         self.counters = CommandCounters()
-        self.robot: Any = None
+        self.robot: Robot | None = None
         self.bus: TelemetryBus | None = None
-        self.session: Any = None
-        self.mcap: Any = None
+        self.session: Any = None  # a zenoh.Session (zenoh is imported only where it is opened)
+        self.mcap: McapLogger | None = None
         self.limits_mm: tuple[float, float] | None = None
         self.ready = threading.Event()  # set once connected and serving
         self.runs: list[dict[str, Any]] = []  # results of finished trajectory runs
@@ -125,7 +134,7 @@ class RobotService:
         self._entities: list[Any] = []
         self._last_vel_t: float | None = None
         self._vel_moving = False
-        self._run_req: tuple[Run, Any] | None = None  # the command and its loaded Reference
+        self._run_req: tuple[Run, Reference] | None = None  # the command and its loaded Reference
         self._run_active = False
         self._run_cancel = threading.Event()
         self._log_last: dict[str, float] = {}
@@ -135,6 +144,31 @@ class RobotService:
         self._watchdog: threading.Thread | None = None
         self._lost_logged = False
         self._reconnects_seen = 0
+
+    @property
+    def _rob(self) -> Robot:
+        """The robot being served (NotConnected between a loss given up on and the reopen)."""
+        robot = self.robot
+        if robot is None:
+            raise NotConnected("the service is not serving a robot")
+        return robot
+
+    @property
+    def _info(self) -> RobotInfo:
+        info = self._rob.info
+        assert info is not None, "a connected robot has its info"
+        return info
+
+    @property
+    def _bus(self) -> TelemetryBus:
+        bus = self.bus
+        assert bus is not None, "telemetry is started before anything publishes"
+        return bus
+
+    @property
+    def _rid(self) -> str:
+        assert self.robot_id is not None, "the robot id is known once connected"
+        return self.robot_id
 
     # ---- lifecycle ---------------------------------------------------------------------------
 
@@ -155,8 +189,8 @@ class RobotService:
             self._watchdog = threading.Thread(target=self._watchdog_loop, name="serve-watchdog",
                                               daemon=True)
             self._watchdog.start()
-            self._log("INFO", f"serving {self.robot_id} ({self.robot.robot}); commands on "
-                              f"{rec.topic(self.robot_id, 'cmd/*')}")
+            self._log("INFO", f"serving {self.robot_id} ({self._rob.robot}); commands on "
+                              f"{rec.topic(self._rid, 'cmd/*')}")
             self.ready.set()
             if self.notifier is not None:
                 self.notifier.ready(self._status_text())
@@ -166,19 +200,23 @@ class RobotService:
             self.shutdown()
         return 0
 
+    def _backoff(self) -> Backoff:
+        o = self.options
+        return Backoff(o.reconnect_initial_s, max(o.reconnect_max_s, o.reconnect_initial_s))
+
     def _connect_with_backoff(self) -> bool:
-        delay = self.options.reconnect_initial_s
+        backoff = self._backoff()
         while not self._stop.is_set():
             try:
                 self.robot = self._open_robot()
                 return True
             except UnavailableError as exc:
+                delay = backoff.next()
                 log.warning("robot not available (%s); retrying in %.1f s", exc, delay)
                 if self.notifier is not None:
                     self.notifier.status(f"waiting for the robot: {exc}")
             if self._stop.wait(delay):
                 return False
-            delay = min(2 * delay, self.options.reconnect_max_s)
         return False
 
     def shutdown(self) -> None:
@@ -214,18 +252,18 @@ class RobotService:
     # ---- telemetry ---------------------------------------------------------------------------
 
     def _start_telemetry(self) -> None:
-        info = self.robot.info
+        info = self._info
         if self.robot_id is None:
             self.robot_id = info.robot_id
-        self.limits_mm = robot_limits(self.robot.limits, self.options)
-        self.bus = TelemetryBus(self.robot_id)
+        self.limits_mm = robot_limits(self._rob.limits, self.options)
+        self.bus = TelemetryBus(self._rid)
         if self._open_zenoh is not None:
             self.session = self._open_zenoh()
         if self.session is not None:
             from ..telemetry.zenoh_sink import ZenohSink
 
-            self.bus.add_sink(ZenohSink(None, self.robot_id, "driver", session=self.session))
-            base = rec.topic(self.robot_id, "cmd/**")
+            self._bus.add_sink(ZenohSink(None, self._rid, "driver", session=self.session))
+            base = rec.topic(self._rid, "cmd/**")
             self._entities.append(self.session.declare_subscriber(base, self._on_sample))
             self._entities.append(self.session.declare_queryable(base, self._on_query))
         else:
@@ -234,16 +272,15 @@ class RobotService:
             from ..telemetry.mcap_log import McapLogger
 
             self.mcap = McapLogger(self.log_path, metadata=self._metadata())
-            self.bus.add_sink(self.mcap)
+            self._bus.add_sink(self.mcap)
         self._publish_info()
 
     def _metadata(self) -> dict[str, dict[str, Any]]:
         import dataclasses
 
-        from ..cli._common import config_dict
-        from ..telemetry.adapters import versions
+        from ..telemetry.adapters import config_dict, versions
 
-        info = self.robot.info
+        info = self._info
         vel, rot = self.limits_mm or (0.0, 0.0)
         return {
             "robot": {"robot_id": self.robot_id, "robot": info.robot, "name": info.name,
@@ -259,22 +296,22 @@ class RobotService:
         from ..telemetry import adapters
 
         t = time.time_ns()
-        payloads = adapters.info_payload(self.robot.info, t)
+        payloads = adapters.info_payload(self._info, t)
         vel, rot = self.limits_mm or (0.0, 0.0)
         for _, payload in payloads:
             payload["robot_id"] = self.robot_id
             payload["params"]["service"] = {"cmd_timeout_s": self.options.cmd_timeout_s,
                                             "max_vel_mm_s": vel, "max_rotvel_deg_s": rot}
-        adapters.publish_all(self.bus, payloads, t)
+        adapters.publish_all(self._bus, payloads, t)
 
-    def _publish_state(self, st: Any) -> None:
-        publish_state_records(self.bus, st, self.robot.health, self.counters.as_counters())
+    def _publish_state(self, st: RobotState) -> None:
+        publish_state_records(self._bus, st, self._rob.health, self.counters.as_counters())
 
     def _publish_link(self) -> None:
         from ..telemetry import adapters
 
         t = time.time_ns()
-        adapters.publish_all(self.bus, link_payloads(self.robot.health, self.counters.as_counters(), t), t)
+        adapters.publish_all(self._bus, link_payloads(self._rob.health, self.counters.as_counters(), t), t)
 
     # ---- the main thread ---------------------------------------------------------------------
 
@@ -286,13 +323,13 @@ class RobotService:
             return
         now = time.monotonic()
         try:
-            st = self.robot.next_state(timeout=STATE_WAIT_S)
+            st = self._rob.next_state(timeout=STATE_WAIT_S)
         except LinkError as exc:
             self._no_state(exc, now)
             return
         if self._lost_logged:
             self._lost_logged = False
-            self._log("INFO", f"link to the robot is back (reconnects: {self.robot.health.reconnects})")
+            self._log("INFO", f"link to the robot is back (reconnects: {self._rob.health.reconnects})")
         self._publish_state(st)
         self._housekeeping(time.monotonic())
 
@@ -303,7 +340,7 @@ class RobotService:
         if not self._lost_logged and not self._stop.is_set():
             self._lost_logged = True
             self._log("WARNING", f"no state from the robot: {exc}; reconnecting")
-        if self.robot.health.state == "closed" and not self._stop.is_set():
+        if self._rob.health.state == "closed" and not self._stop.is_set():
             self._reopen()
         if now - self._last_link_pub >= LINK_PUBLISH_S:
             self._last_link_pub = now
@@ -314,18 +351,18 @@ class RobotService:
         """The driver gave up on its link: a fresh Robot, with backoff (the service keeps serving)."""
         old = self.robot
         try:
-            old.close()
+            if old is not None:
+                old.close()
         except Exception:
             pass
-        delay = self.options.reconnect_initial_s
+        backoff = self._backoff()
         while not self._stop.is_set():
             try:
                 robot = self._open_robot()
             except UnavailableError as exc:
                 log.info("reconnect failed: %s", exc)
-                if self._stop.wait(delay):
+                if self._stop.wait(backoff.next()):
                     return
-                delay = min(2 * delay, self.options.reconnect_max_s)
                 self._housekeeping(time.monotonic())
                 continue
             with self._lock:
@@ -341,8 +378,8 @@ class RobotService:
                 self.notifier.status(self._status_text())
 
     def _status_text(self) -> str:
-        h = self.robot.health if self.robot is not None else None
-        st = self.robot.latest if self.robot is not None else None
+        h = self._rob.health if self.robot is not None else None
+        st = self._rob.latest if self.robot is not None else None
         c = self.counters
         parts = [f"{h.state if h else 'closed'} {self.robot_id}"]
         if h is not None:
@@ -401,12 +438,13 @@ class RobotService:
             return Ack(name, True)
 
     def _execute(self, cmd: Command) -> None:
-        robot = self.robot
+        robot = self._rob
         try:
             if isinstance(cmd, Vel):
                 if self._run_active or self._run_req is not None:
                     raise CommandRejected("rejected", "cmd/vel: a trajectory run is active "
                                                       "(send cmd/cancel or cmd/stop first)")
+                assert self.limits_mm is not None  # handle() refuses commands before it is known
                 vel, rot = self.limits_mm
                 # validated against the same limits: only float rounding can reach them here
                 mm = max(-vel, min(vel, cmd.v * 1000.0))
@@ -440,7 +478,7 @@ class RobotService:
             raise CommandRejected("rejected", str(exc)) from None
 
     def _motion_hint(self) -> str:
-        st = self.robot.latest
+        st = self._rob.latest
         if st is not None and st.estop_pressed:
             return "the e-stop button is pressed; release it, then cmd/enable"
         return "motors disabled; send cmd/enable {\"enable\": true}"
@@ -459,7 +497,7 @@ class RobotService:
                 moving, self._vel_moving = self._vel_moving, False
                 self._last_vel_t = None
                 try:
-                    self.robot.stop()
+                    self._rob.stop()
                 except LinkError:
                     continue
                 if moving:
@@ -476,11 +514,12 @@ class RobotService:
             raise CommandRejected("rejected", "cmd/run: trajectory runs are turned off in this service")
         if self._run_active or self._run_req is not None:
             raise CommandRejected("rejected", "cmd/run: a trajectory run is already active")
-        st = self.robot.latest
+        st = self._rob.latest
         if st is not None and (st.estop_pressed or not st.motors_enabled):
             raise CommandRejected("rejected", f"cmd/run: {self._motion_hint()}")
-        reference = prepare_run(cmd, self.limits_mm, self.robot.params)
-        self.robot.stop()  # the run starts from rest, not from a streamed velocity
+        assert self.limits_mm is not None and self._rob.params is not None
+        reference = prepare_run(cmd, self.limits_mm, self._rob.params)
+        self._rob.stop()  # the run starts from rest, not from a streamed velocity
         self._last_vel_t, self._vel_moving = None, False
         self._run_cancel.clear()
         self._run_req = (cmd, reference)
@@ -491,7 +530,7 @@ class RobotService:
             self._run_cancel.set()
             self._log("INFO", f"trajectory run cancelled ({why})")
 
-    def _execute_run(self, request: tuple[Run, Any]) -> None:
+    def _execute_run(self, request: tuple[Run, Reference]) -> None:
         from .runs import run_trajectory
 
         req, reference = request
@@ -503,7 +542,7 @@ class RobotService:
                           f"{list(req.initial_error)}")
         result: dict[str, Any]
         try:
-            result = run_trajectory(self.robot, self.bus, req, reference, self._run_cancel)
+            result = run_trajectory(self._rob, self._bus, req, reference, self._run_cancel)
         except PatrolbotError as exc:
             result = {"aborted": True, "reason": str(exc)}
         except Exception as exc:  # a bug in a run must not end the service
@@ -514,7 +553,7 @@ class RobotService:
                 self._run_active = False
                 self._last_vel_t, self._vel_moving = None, False
             try:
-                self.robot.stop()
+                self._rob.stop()
             except LinkError:
                 pass
         result.setdefault("trajectory", req.trajectory)
@@ -552,7 +591,7 @@ class RobotService:
         stream = f"cmd/{name}" if name in COMMANDS else "cmd/unknown"
         t = time.time_ns()
         try:
-            self.mcap.write(rec.make_record(self.robot_id, stream,
+            self.mcap.write(rec.make_record(self._rid, stream,
                                             rec.command_received(t, name[:64], body, accepted, reason), t))
         except Exception as exc:
             log.debug("audit record not written: %s", exc)
@@ -569,7 +608,8 @@ def _run_summary(result: dict[str, Any]) -> str:
     return ", ".join(parts)
 
 
-def publish_state_records(bus: TelemetryBus, st: Any, health: Any, extra_counters: dict[str, float]) -> None:
+def publish_state_records(bus: TelemetryBus, st: RobotState, health: LinkHealth,
+                          extra_counters: dict[str, float]) -> None:
     """One SIP's driver streams (state/pose, odom, tf, wheels, battery, sip) and state/link."""
     from ..telemetry import adapters
 
@@ -578,7 +618,7 @@ def publish_state_records(bus: TelemetryBus, st: Any, health: Any, extra_counter
     adapters.publish_all(bus, payloads, t)
 
 
-def link_payloads(health: Any, extra_counters: dict[str, float], t_ns: int) -> list[tuple[str, Any]]:
+def link_payloads(health: LinkHealth, extra_counters: dict[str, float], t_ns: int) -> list[tuple[str, Any]]:
     """state/link: the driver's LinkHealth counters plus the service's (cmd_*)."""
     from ..telemetry import adapters
 

@@ -1,32 +1,39 @@
-"""cmd/run through `controller.runner.run_tracking` on the service's own, already connected Robot."""
+"""cmd/run through `patrolbot.app.runner.run_tracking` on the service's own, already connected Robot."""
 
 from __future__ import annotations
 
 import math
 import threading
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from ..errors import Cancelled
+from ..robot import Robot
+from ..telemetry.bus import TelemetryBus
 from .commands import CommandRejected, Run
 
+if TYPE_CHECKING:  # the controller is imported when a run is prepared, not with the service
+    from controller.laws.base import ControlOutput
+    from controller.trajectory import Reference
 
-class RunCancelled(KeyboardInterrupt):
-    """Raised from the loop's per-cycle hook: the loop treats it like Ctrl-C (safe stop, no traceback)."""
+    from ..params import RobotParams
+    from ..state import RobotState
+    from ..telemetry.records import Record
 
 
 class _Forward:
     """A sink handing the run's records to the service's bus; the run closing it closes nothing."""
 
-    def __init__(self, bus: Any) -> None:
+    def __init__(self, bus: TelemetryBus) -> None:
         self.bus = bus
 
-    def write(self, record: Any) -> None:
+    def write(self, record: Record) -> None:
         self.bus.write(record)
 
     def close(self) -> None:
         pass
 
 
-def prepare_run(cmd: Run, limits_mm: tuple[float, float], params: Any) -> Any:
+def prepare_run(cmd: Run, limits_mm: tuple[float, float], params: RobotParams) -> Reference:
     """Check cmd/run before it is accepted: the controller exists and the trajectory loads within
     the service's limits (those of the robot, tightened by --max-vel/--max-rotvel). -> Reference."""
     from controller.laws import LAW_NAMES
@@ -47,21 +54,18 @@ def prepare_run(cmd: Run, limits_mm: tuple[float, float], params: Any) -> Any:
         raise CommandRejected("rejected", f"cmd/run: {exc}") from None
 
 
-def run_trajectory(robot: Any, bus: Any, cmd: Run, reference: Any, cancel: threading.Event) -> dict[str, Any]:
+def run_trajectory(robot: Robot, bus: TelemetryBus | None, cmd: Run, reference: Reference,
+                   cancel: threading.Event) -> dict[str, Any]:
     """Track `reference` on `robot` until it ends or `cancel` is set; the result dict (run --json shape)."""
-    from controller.runner import run_tracking
+    from ..app.runner import run_tracking
 
-    def on_cycle(k: int, state: Any, out: Any) -> None:  # noqa: ARG001
+    def on_cycle(k: int, state: RobotState, out: ControlOutput) -> None:  # noqa: ARG001
         if cancel.is_set():
-            raise RunCancelled()
+            raise Cancelled("cmd/cancel")  # the loop stops safely and reports the run as cancelled
 
     ex, ey, deg = cmd.initial_error
     result = run_tracking(robot, reference, controller=cmd.controller,
                           initial_error=(ex, ey, math.radians(deg)), settle_s=cmd.settle_s,
                           sinks=lambda rid: [_Forward(bus)] if bus is not None else [],
                           on_cycle=on_cycle, link_timeout_s=robot.link_timeout_s)
-    out = result.as_dict()
-    if cancel.is_set():
-        out["reason"] = "cancelled"
-        out["interrupted"] = None
-    return out
+    return result.as_dict()

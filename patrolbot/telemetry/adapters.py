@@ -9,10 +9,16 @@ from __future__ import annotations
 import dataclasses
 import math
 import platform
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from .. import __version__
+from .._version import __version__
 from . import records as rec
+
+if TYPE_CHECKING:  # types only: the telemetry does not load the driver
+    from ..protocol.packets import ConfigPacket, StandardSip
+    from ..robot import RobotInfo
+    from ..state import LinkHealth, RobotState
+    from .bus import TelemetryBus
 
 Payloads = list[tuple[str, dict[str, Any]]]
 
@@ -31,7 +37,14 @@ def versions() -> dict[str, str]:
     return out
 
 
-def sip_fields(sip: Any) -> dict[str, Any]:
+def config_dict(config: ConfigPacket | None) -> dict[str, Any] | None:
+    """A CONFIG packet as a plain JSON-able dict (None stays None)."""
+    if config is None:
+        return None
+    return dict(dataclasses.asdict(config))
+
+
+def sip_fields(sip: StandardSip | None) -> dict[str, Any]:
     """A decoded StandardSip as a JSON-able dict (sonar as [[index, range], ...])."""
     if sip is None:
         return {}
@@ -44,7 +57,7 @@ def sip_fields(sip: Any) -> dict[str, Any]:
     return out
 
 
-def pose_of(state: Any, pose_source: str | None = None) -> tuple[float, float, float]:
+def pose_of(state: RobotState, pose_source: str | None = None) -> tuple[float, float, float]:
     """(x, y, theta) of the chosen pose source: 'sip' odometry or the 'encoder' estimator."""
     src = pose_source or getattr(state, "pose_source", "sip")
     if src == "encoder" and state.enc_pose is not None:
@@ -52,7 +65,7 @@ def pose_of(state: Any, pose_source: str | None = None) -> tuple[float, float, f
     return state.x, state.y, state.theta
 
 
-def state_payloads(state: Any, t_ns: int, pose_source: str | None = None,
+def state_payloads(state: RobotState, t_ns: int, pose_source: str | None = None,
                    pose: tuple[float, float, float] | None = None) -> Payloads:
     """state/pose, state/odom, state/tf, state/wheels, state/battery, state/sip of one RobotState.
 
@@ -79,7 +92,7 @@ def state_payloads(state: Any, t_ns: int, pose_source: str | None = None,
     ]
 
 
-def link_payload(health: Any, t_ns: int) -> Payloads:
+def link_payload(health: LinkHealth, t_ns: int) -> Payloads:
     """state/link from a LinkHealth (None counters, e.g. no SIP yet, are left out)."""
     counters: dict[str, float] = {}
     for f in dataclasses.fields(health):
@@ -92,13 +105,13 @@ def link_payload(health: Any, t_ns: int) -> Payloads:
     return [("state/link", rec.link(t_ns, health.state, counters))]
 
 
-def info_payload(info: Any, t_ns: int) -> Payloads:
+def info_payload(info: RobotInfo, t_ns: int) -> Payloads:
     """state/info from a RobotInfo (identity, CONFIG fields, parameters, versions)."""
     identity = {"robot": info.robot, "name": info.name, "robot_class": info.robot_class,
                 "subclass": info.subclass, "serial": info.serial, "lockstep": info.lockstep,
                 "baud": info.baud, "ticks_mm": info.ticks_mm}
     config = None if info.config is None else dataclasses.asdict(info.config)
-    params = dataclasses.asdict(info.params) if dataclasses.is_dataclass(info.params) else {}
+    params = dataclasses.asdict(info.params)
     return [("state/info", rec.info(t_ns, info.robot_id, identity, params, config, versions()))]
 
 
@@ -125,7 +138,7 @@ def truth_payload(t_ns: int, sim_time_s: float, pose: tuple[float, float, float]
     return [("sim/truth", rec.sim_truth(t_ns, sim_time_s, pose[0], pose[1], pose[2], v, omega))]
 
 
-def publish_all(bus: Any, payloads: Payloads, t_ns: int) -> None:
+def publish_all(bus: TelemetryBus, payloads: Payloads, t_ns: int) -> None:
     """Publish each (stream, payload) with the same timestamp."""
     for stream, payload in payloads:
         bus.publish(stream, payload, t_ns)

@@ -21,17 +21,15 @@ from mcap.reader import NonSeekingReader, make_reader
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
-from .. import __version__
 from ..errors import IOFailure
+from .mcap_format import ACTIVE_SUFFIX, CHUNK_LIMIT, LIBRARY
 from .records import Record
+from .recover import scan
 from .schemas import SCHEMA_NAMES, schema_bytes
 
 log = logging.getLogger(__name__)
 
-CHUNK_LIMIT = 64 * 1024  # uncompressed bytes per chunk, at most: a crash loses ~4 s of telemetry
 MESSAGE_OVERHEAD = 31  # opcode + length + channel id + sequence + two timestamps
-LIBRARY = f"patrolbot {__version__}"
-ACTIVE_SUFFIX = ".active"
 MEDIA_TYPES = {".yaml": "application/yaml", ".yml": "application/yaml", ".json": "application/json",
                ".json5": "application/json5"}
 
@@ -281,8 +279,6 @@ def log_info(path: str | os.PathLike[str]) -> LogInfo:
         info.messages += 1
         info.start_ns = m.log_time_ns if info.start_ns is None else min(info.start_ns, m.log_time_ns)
         info.end_ns = m.log_time_ns if info.end_ns is None else max(info.end_ns, m.log_time_ns)
-    from .recover import scan  # names of metadata/attachments that survived
-
-    s = scan(path)
+    s = scan(path)  # names of metadata/attachments that survived
     info.metadata, info.attachments = s.metadata_names, s.attachment_names
     return info

@@ -12,7 +12,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from ..errors import IOFailure
-from .mcap_log import ACTIVE_SUFFIX, CHUNK_LIMIT, LIBRARY
+from .mcap_format import ACTIVE_SUFFIX, CHUNK_LIMIT, LIBRARY
 
 log = logging.getLogger(__name__)
 MAGIC = b"\x89MCAP0\r\n"

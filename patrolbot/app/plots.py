@@ -13,8 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from controller.metrics import tracking_errors
+
 from ..errors import IOFailure
-from .report import RunLog, Series
+from ..telemetry.runlog import RunLog, Series, pair_index
 
 DPI = 110
 SIZE = (8.0, 6.0)
@@ -130,10 +132,6 @@ def plot_errors(run: RunLog, path: Path) -> Path:
             ax.plot(t, err[col] * scale, color="tab:blue", label="estimated pose")
     tr, ref = run.get("sim/truth"), run.get("control/reference")
     if tr is not None and ref is not None:
-        from controller.metrics import tracking_errors
-
-        from .report import pair_index
-
         idx = pair_index(tr.stamp_ns, ref.stamp_ns)
         k = idx >= 0
         j = idx[k]

@@ -12,26 +12,38 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
-from patrolbot.errors import ConfigError, UsageError
+from controller.gains import LAW_GAINS, Gains, gains_as_dict
+from controller.laws import LAW_NAMES, Law, make_law
+from controller.laws.base import ControlOutput
+from controller.loop import LoopConfig, RunResult, TrackingLoop
+from controller.trajectory import Reference, RobotLimits, load_trajectory
+from sim_server.scenario import load_scenario
 
-from .gains import LAW_GAINS, gains_as_dict
-from .laws import LAW_NAMES, make_law
-from .loop import LoopConfig, RunResult, TrackingLoop
-from .trajectory import Reference, RobotLimits, load_trajectory
+from ..errors import ConfigError, UsageError
+from ..options import RobotOptions
+from ..params import RobotParams, load_robot_params
+from ..paths import resolve_config
+from ..robot import Robot
+from ..state import RobotState
+from ..telemetry import records as rec
+from ..telemetry.adapters import config_dict, versions
+from ..telemetry.bus import Sink, TelemetryBus
+from ..telemetry.mcap_log import McapLogger
+from ..transport import parse_robot
+from . import simlink
 
-log = logging.getLogger("controller.runner")
+log = logging.getLogger("patrolbot.app.runner")
 
 SUMMARY_STREAM = "control/summary"  # the final result, also stored as MCAP metadata "result"
 
 
 def run_tracking(
-    robot: Any,
-    trajectory: str | os.PathLike[str] | Reference = "fig5",
+    robot: str | Robot,
+    trajectory: str | Path | Reference = "fig5",
     *,
     controller: str = "smc",
-    gains: Any = None,
+    gains: str | Path | Gains | None = None,
     initial_error: tuple[float, float, float] = (0.0, 0.0, 0.0),
     pose_source: str = "sip",
     command: str = "vel",
@@ -40,8 +52,8 @@ def run_tracking(
     scenario: str | None = None,
     sim_overrides: list[str] | None = None,
     log_path: str | os.PathLike[str] | None = None,
-    sinks: Callable[[str], list[Any]] | None = None,
-    robot_params: Any = None,
+    sinks: Callable[[str], list[Sink | None]] | None = None,
+    robot_params: str | Path | RobotParams | None = None,
     robot_id: str | None = None,
     baud: int | None = None,
     connect_timeout_s: float = 10.0,
@@ -50,8 +62,8 @@ def run_tracking(
     late_s: float = 0.02,
     resume_s: float = 0.0,
     anchor: bool = True,
-    on_cycle: Callable[[int, Any, Any], None] | None = None,
-    on_connected: Callable[[Any], None] | None = None,
+    on_cycle: Callable[[int, RobotState, ControlOutput], None] | None = None,
+    on_connected: Callable[[Robot], None] | None = None,
     attachments: list[str | os.PathLike[str]] | None = None,
 ) -> RunResult:
     """Track `trajectory` with `controller` on `robot`; returns the RunResult (`.as_dict()` = run --json).
@@ -80,13 +92,10 @@ def run_tracking(
     Raises ConfigError/UsageError/UnavailableError/IOFailure before the run starts; once it has
     started, every failure ends as `aborted=True` with a `reason` (robot stopped and disabled).
     """
-    from patrolbot.params import RobotParams, load_robot_params
-    from patrolbot.paths import resolve_config
-    from patrolbot.robot import Robot
-
     if controller not in LAW_NAMES:
         raise ConfigError(f"unknown controller {controller!r}: known are {', '.join(LAW_NAMES)}")
-    cfg = LoopConfig(settle_s=settle_s, initial_error=tuple(float(v) for v in initial_error),
+    ie = (float(initial_error[0]), float(initial_error[1]), float(initial_error[2]))
+    cfg = LoopConfig(settle_s=settle_s, initial_error=ie,
                      pose_source=pose_source, command=command, anchor=anchor, stale_s=stale_s, late_s=late_s,
                      resume_s=resume_s)
     cfg.check()
@@ -103,34 +112,37 @@ def run_tracking(
         files.append(resolve_config("controllers", gains or LAW_GAINS[controller][1]))
     law = make_law(controller, gains, params0, ts=ref.ts)  # validates the gains before connecting
 
-    owns = not isinstance(robot, Robot)
-    if owns:
+    if isinstance(robot, Robot):
+        owns, rob = False, robot
+    else:
+        owns = True
+        simlink.register()
         robot_str = str(robot)
+        is_sim = parse_robot(robot_str, baud).scheme == simlink.SIM_SCHEME.name
         if scenario:
-            if not robot_str.startswith("sim://"):
+            if not is_sim:
                 raise UsageError(f"--scenario needs a sim:// robot, not {robot_str!r}")
             robot_str = "sim://" + scenario
-        is_sim = robot_str.startswith("sim://")
+        transport_options: dict[str, object] = {}
         if is_sim:
-            from sim_server.scenario import load_scenario
-
-            sc = load_scenario(robot_str[len("sim://"):] or "nominal", sim_overrides)
+            sc = load_scenario(parse_robot(robot_str).target or "nominal", sim_overrides)
             if sc.source:
                 files.append(Path(sc.source))
+            if sim_overrides:
+                transport_options["overrides"] = list(sim_overrides)
         elif sim_overrides:
             raise UsageError("--set overrides need a sim:// robot")
         lockstep = (is_sim if realtime is None else not realtime)
-        fixed = params0 if robot_params is not None else None  # else chosen from the subclass
         # Resuming needs the driver to reconnect after a link loss; short backoff steps so a link
         # that comes back is found well inside resume_s.
-        rc = ({"auto_reconnect": True, "reconnect_initial_s": 0.2,
-               "reconnect_max_s": min(1.0, max(0.2, resume_s / 4))} if resume_s > 0 else {})
-        rob = Robot(robot_str, baud=baud, params=fixed,
+        reconnect = RobotOptions(auto_reconnect=True, reconnect_initial_s=0.2,
+                                 reconnect_max_s=min(1.0, max(0.2, resume_s / 4))) if resume_s > 0 \
+            else RobotOptions()
+        rob = Robot(robot_str, reconnect, baud=baud,
+                    params=params0 if robot_params is not None else None,  # None: from the subclass
                     pose_source=pose_source, lockstep=lockstep, link_timeout_s=link_timeout_s,
                     connect_timeout_s=connect_timeout_s, tcp_connect_timeout_s=min(3.0, connect_timeout_s),
-                    robot_id=robot_id, sim_overrides=sim_overrides, **rc)
-    else:
-        rob = robot
+                    robot_id=robot_id, transport_options=transport_options)
     if robot_params is not None and not isinstance(robot_params, RobotParams):
         files.append(resolve_config("robots", robot_params))
     elif robot_params is None:
@@ -143,25 +155,22 @@ def run_tracking(
     t_start = time.monotonic()
     try:
         if log_path is not None:
-            from patrolbot.telemetry.mcap_log import McapLogger
-
             logger = McapLogger(log_path, attachments=[f for f in dict.fromkeys(files) if f.is_file()])
         if owns or not rob.connected:
             rob.connect()
         if on_connected is not None:
             on_connected(rob)
         info = rob.info
+        assert info is not None  # connected
         params = rob.params or params0
         if params is not params0:
             law = make_law(controller, law.g, params, ts=ref.ts)  # the connected robot's constants
         if logger is not None:
             _write_metadata(logger, rob, params, ref, traj_src, controller, law, cfg, realtime)
-        sink_list = [logger] if logger is not None else []
+        sink_list: list[Sink] = [logger] if logger is not None else []
         if sinks is not None:
             sink_list += [s for s in sinks(info.robot_id) if s is not None]
         if sink_list:
-            from patrolbot.telemetry.bus import TelemetryBus
-
             bus = TelemetryBus(info.robot_id, sink_list)
         loop = TrackingLoop(rob, law, ref, cfg, bus, on_cycle=on_cycle, controller_name=controller)
         result = loop.run()
@@ -182,12 +191,11 @@ def run_tracking(
             logger.close()
 
 
-def _write_metadata(logger: Any, rob: Any, params: Any, ref: Reference, traj_src: Path | None,
-                    controller: str, law: Any, cfg: LoopConfig, realtime: bool | None) -> None:
-    from patrolbot.cli._common import config_dict
-    from patrolbot.telemetry.adapters import versions
-
+def _write_metadata(logger: McapLogger, rob: Robot, params: RobotParams, ref: Reference,
+                    traj_src: Path | None, controller: str, law: Law, cfg: LoopConfig,
+                    realtime: bool | None) -> None:
     info = rob.info
+    assert info is not None
     logger.add_metadata("identity", {
         "robot": info.robot, "robot_id": info.robot_id, "name": info.name, "robot_class": info.robot_class,
         "subclass": info.subclass, "serial": info.serial, "lockstep": info.lockstep, "baud": info.baud,
@@ -209,7 +217,5 @@ def _write_metadata(logger: Any, rob: Any, params: Any, ref: Reference, traj_src
         "stale_s": cfg.stale_s})
 
 
-def _publish_summary(bus: Any, result: RunResult) -> None:
-    from patrolbot.telemetry import records as rec
-
+def _publish_summary(bus: TelemetryBus, result: RunResult) -> None:
     bus.publish(SUMMARY_STREAM, rec.run_summary(time.time_ns(), result.as_dict()))

@@ -1,0 +1,101 @@
+"""`sim://[SCENARIO]`: an emulator started in-process on 127.0.0.1, reached over a real TCP socket.
+
+A transport scheme like any other, registered from here (the application layer) through the
+`patrolbot.transports` entry point and `register()`, so the driver never imports the emulator.
+The endpoint owns the emulator: started at `Robot.connect()`, kept across reconnects, stopped at
+`Robot.close()`. Lockstep and SIMSTAT are on by default.
+
+Transport options (`Robot(..., transport_options={...})`): `overrides` (`--set`-style `a.b=v`
+scenario keys), `robot_params` (the emulated robot's parameter file), `seed`, `speed`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from sim_server.scenario import load_scenario
+from sim_server.server import EmulatorServer
+
+from ..errors import UnavailableError, UsageError
+from ..params import load_robot_params
+from ..transport import Endpoint, RobotAddress, TcpTransport, TransportScheme, register_transport
+
+OPTIONS = ("overrides", "robot_params", "seed", "speed")
+
+
+class SimEndpoint(Endpoint):
+    """Owns an in-process `EmulatorServer` (lockstep allowed) and connects to its TCP port."""
+
+    reopen_after_stale_close = True
+    lockstep_default = True
+    sim_stat_default = True
+
+    def __init__(self, address: RobotAddress, options: Mapping[str, object]) -> None:
+        super().__init__(address)
+        unknown = sorted(set(options) - set(OPTIONS))
+        if unknown:
+            raise UsageError(f"robot {address.raw!r}: unknown sim:// option(s) {', '.join(unknown)} "
+                             f"(known: {', '.join(OPTIONS)})")
+        overrides = options.get("overrides")
+        if overrides is not None and not (isinstance(overrides, list | tuple)
+                                          and all(isinstance(o, str) for o in overrides)):
+            raise UsageError(f"robot {address.raw!r}: sim:// overrides must be a list of KEY=VALUE strings")
+        self.scenario_name = address.target or "nominal"
+        self.overrides: list[str] | None = list(overrides) if overrides else None
+        self.robot_params = str(options.get("robot_params") or "patrolbot")
+        self.seed = int(_number(options.get("seed", 0), "seed", address))
+        self.speed = _number(options.get("speed", 1.0), "speed", address)
+        self.server: EmulatorServer | None = None
+        self._host, self._port = "", 0
+
+    def start(self) -> None:
+        """Start the emulator (ConfigError for a bad scenario, UnavailableError if it cannot bind)."""
+        self.close()
+        params = load_robot_params(self.robot_params)
+        scenario = load_scenario(self.scenario_name, self.overrides)
+        server = EmulatorServer(params, scenario, host="127.0.0.1", port=0, robots=1,
+                                speed=self.speed, allow_lockstep=True, seed=self.seed)
+        server.start()
+        self.server = server
+        for ep in server.endpoints:
+            if "tcp" in ep:
+                host, _, port = str(ep["tcp"]).rpartition(":")
+                self._host, self._port = host, int(port)
+                self.label = f"{self.address.raw} (tcp://{ep['tcp']})"
+                return
+        self.close()
+        raise UnavailableError("in-process emulator started without a TCP endpoint")
+
+    def open(self, connect_timeout: float) -> TcpTransport:
+        if self.server is None:
+            raise UnavailableError(f"{self.address.raw}: the emulator is not running")
+        return TcpTransport(self._host, self._port, connect_timeout=connect_timeout)
+
+    def close(self) -> None:
+        server, self.server = self.server, None
+        if server is not None:
+            server.stop()
+
+
+def _number(value: object, name: str, address: RobotAddress) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise UsageError(f"robot {address.raw!r}: sim:// option {name} must be a number, got {value!r}")
+    return float(value)
+
+
+def parse_sim(robot: str, baud: int | None = None) -> RobotAddress:  # noqa: ARG001 - no baud on TCP
+    """sim:// or sim://SCENARIO (a name under configs/sim/ or a path)."""
+    return RobotAddress("sim", robot, kind="tcp", target=robot.split("://", 1)[1].strip("/"))
+
+
+def sim_endpoint(address: RobotAddress, options: Mapping[str, object]) -> SimEndpoint:
+    return SimEndpoint(address, options)
+
+
+SIM_SCHEME = TransportScheme("sim", parse_sim, sim_endpoint,
+                             "sim://[SCENARIO]: an emulator started in-process, in lockstep")
+
+
+def register() -> None:
+    """Register sim:// explicitly (the entry point does it too, when the package is installed)."""
+    register_transport(SIM_SCHEME, replace=True)

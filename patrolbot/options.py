@@ -1,0 +1,56 @@
+"""`RobotOptions`: every knob of a `Robot`, as one value (checked once, before anything opens).
+
+    Robot("tcp://127.0.0.1:8101", RobotOptions(auto_reconnect=True))
+    Robot("tcp://127.0.0.1:8101", auto_reconnect=True)      # the same, as keywords
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from .errors import ConfigError
+from .params import RobotParams
+from .protocol.client import SessionTiming
+
+POSE_SOURCES = ("sip", "encoder")
+
+
+@dataclass(frozen=True)
+class RobotOptions:
+    """How a Robot connects and behaves. None for lockstep/sim_stat/encoder: the default of the
+    endpoint (an in-process emulator offers lockstep and SIMSTAT) or of the parameter set."""
+
+    baud: int | None = None  # serial baud to start at (overrides the robot string's ?baud=)
+    params: RobotParams | None = None  # fixed parameter set; None: chosen from the robot's subclass
+    pose_source: str = "sip"  # sip | encoder
+    lockstep: bool | None = None
+    sim_stat: bool | None = None
+    encoder: bool | None = None
+    enable_motors: bool = True
+    link_timeout_s: float = 0.5  # no SIP for this long: the link is lost
+    connect_timeout_s: float = 12.0  # the whole handshake
+    tcp_connect_timeout_s: float = 3.0  # one transport open
+    auto_reconnect: bool = False
+    reconnect_initial_s: float = 0.2
+    reconnect_max_s: float = 5.0
+    max_reconnect_attempts: int = 0  # 0: no limit
+    timing: SessionTiming | None = None  # ARIA's handshake timings (tests shrink them)
+    queue_size: int = 1000  # states kept for a slow reader before the oldest is dropped
+    robot_id: str | None = None  # default: the CONFIG serial (else SYNC2 name), lower-cased
+    transport_options: Mapping[str, object] = field(default_factory=dict)  # for the endpoint's scheme
+
+    def check(self) -> None:
+        """ConfigError naming the first option out of range."""
+        if self.pose_source not in POSE_SOURCES:
+            raise ConfigError(f"pose_source must be 'sip' or 'encoder', got {self.pose_source!r}")
+        for name in ("link_timeout_s", "connect_timeout_s", "tcp_connect_timeout_s", "reconnect_initial_s",
+                     "reconnect_max_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be a positive number of seconds, got {v!r}")
+        if self.max_reconnect_attempts < 0:
+            raise ConfigError(f"max_reconnect_attempts must be >= 0, got {self.max_reconnect_attempts}")
+        if self.queue_size < 1:
+            raise ConfigError(f"queue_size must be >= 1, got {self.queue_size}")
