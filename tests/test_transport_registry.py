@@ -54,7 +54,7 @@ def test_unknown_scheme_is_one_line_naming_the_known_ones():
     with pytest.raises(UsageError) as exc:
         parse_robot("ftp://robot")
     msg = str(exc.value)
-    assert "\n" not in msg and "'ftp'" in msg
+    assert "\n" not in msg and "unknown robot scheme ftp://" in msg
     for name in ("serial", "tcp", "sim", "rfc2217", "spy"):
         assert name in msg
 
@@ -98,7 +98,7 @@ def test_a_registered_scheme_is_opened_by_the_driver(tcp_emulator):
             robot.next_state(timeout=2.0)
     finally:
         unregister_transport("fwd")
-    with pytest.raises(UsageError, match="unknown robot scheme 'fwd'"):
+    with pytest.raises(UsageError, match="unknown robot scheme fwd://"):
         parse_robot("fwd://127.0.0.1:1")
 
 

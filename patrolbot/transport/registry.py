@@ -94,7 +94,7 @@ def get_scheme(name: str) -> TransportScheme:
     if key not in _SCHEMES:
         _load_entry_points()
     if key not in _SCHEMES:
-        raise UsageError(f"unknown robot scheme {name!r}:// (known: {', '.join(known_schemes())})")
+        raise UsageError(f"unknown robot scheme {name}:// (known: {', '.join(known_schemes())})")
     return _SCHEMES[key]
 
 
