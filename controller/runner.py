@@ -53,6 +53,7 @@ def run_tracking(
     on_cycle: Callable[[int, Any, Any], None] | None = None,
     on_connected: Callable[[Any], None] | None = None,
     attachments: list[str | os.PathLike[str]] | None = None,
+    viz: Any = True,
 ) -> RunResult:
     """Track `trajectory` with `controller` on `robot`; returns the RunResult (`.as_dict()` = run --json).
 
@@ -77,6 +78,8 @@ def run_tracking(
         auto_reconnect) and resume if fresh state comes within resume_s (result: resumes, outage_s,
         degraded).
     on_cycle(k, state, out): called each cycle after the command; on_connected(robot) once.
+    viz: True = the 3D scene records (telemetry.viz) go into the telemetry with the rest; False =
+        none; a VizTracker = tell that one (already on the caller's bus) about this run.
     Raises ConfigError/UsageError/UnavailableError/IOFailure before the run starts; once it has
     started, every failure ends as `aborted=True` with a `reason` (robot stopped and disabled).
     """
@@ -164,7 +167,12 @@ def run_tracking(
 
             bus = TelemetryBus(info.robot_id, sink_list)
         loop = TrackingLoop(rob, law, ref, cfg, bus, on_cycle=on_cycle, controller_name=controller)
+        tracker = _viz_tracker(bus, viz)
+        if tracker is not None:
+            tracker.begin_run(lambda: loop.reference, controller, settle_s)
         result = loop.run()
+        if tracker is not None:
+            tracker.end_run()
         result.wall_s = time.monotonic() - t_start
         if logger is not None:
             result.log = str(logger.path)
@@ -180,6 +188,17 @@ def run_tracking(
             bus.close()
         elif logger is not None:
             logger.close()
+
+
+def _viz_tracker(bus: Any, viz: Any) -> Any:
+    """The VizTracker that draws this run's scene (None without telemetry or with viz=False)."""
+    if bus is None or viz is False or viz is None:
+        return None
+    if viz is True:
+        from patrolbot.telemetry.viz import attach_viz
+
+        return attach_viz(bus)
+    return viz
 
 
 def _write_metadata(logger: Any, rob: Any, params: Any, ref: Reference, traj_src: Path | None,

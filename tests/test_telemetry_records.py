@@ -39,6 +39,14 @@ def sample_payloads() -> dict[str, dict]:
         "sim/truth": r.sim_truth(T, 12.3, 1.0, 2.0, 0.3, 0.4, 0.1),
         "log": r.log(T, "WARNING", "battery low", "patrolbot.robot", "robot.py", 42),
         "cmd/vel": r.command_received(T, "vel", {"v": 0.2, "omega": 0.0}, False, "over the limit"),
+        "control/trajectory": r.trajectory_progress(T, "fig5", "Fig. 5", "smc", 40.0, 5.0, 12.5, 10.0, 3.1,
+                                                    3.0),
+        "viz/reference_path": r.poses_in_frame(T, [r.pose3d(0, 0, 0), r.pose3d(1, 0.5, 0.3)]),
+        "viz/actual_path": r.poses_in_frame(T, []),
+        "viz/truth_path": r.poses_in_frame(T, [r.pose3d(0.1, 0, 0)]),
+        "viz/reference_point": r.pose(T, 1.0, 0.5, 0.3),
+        "viz/truth": r.pose(T, 1.01, 0.49, 0.31),
+        "viz/robot": r.robot_scene(T, label="emu0001"),
     }
 
 

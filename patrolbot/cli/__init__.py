@@ -25,6 +25,8 @@ SUBCOMMANDS = [
     "replay",
     "report",
     "dashboard",
+    "teleop",
+    "foxglove-layout",
     "log",
     "bench",
 ]
@@ -71,9 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
         try:
-            mod = importlib.import_module(f"{__name__}.{name}")
+            mod = importlib.import_module(f"{__name__}.{name.replace('-', '_')}")
         except ModuleNotFoundError as exc:
-            if exc.name == f"{__name__}.{name}":
+            if exc.name == f"{__name__}.{name.replace('-', '_')}":
                 continue  # subcommand not built yet
             raise
         mod.register(sub)

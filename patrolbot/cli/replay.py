@@ -25,6 +25,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--prefix", help="replace the key root 'patrolbot', e.g. replay -> replay/<robot>/...")
     p.add_argument("--robot-id", help="replace the robot id in every key")
     add_zenoh_arguments(p)
+    from ._foxglove import add_foxglove_argument
+
+    add_foxglove_argument(p, "with --no-zenoh the log goes to the live view only")
     p.set_defaults(func=run)
 
 
@@ -38,18 +41,30 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--rate {args.rate}: must be >= 0 (0 = as fast as possible)")
     if args.prefix is not None:
         check_prefix(args.prefix)
+    from ._foxglove import foxglove_from_args
+
     robot = args.robot_id or robot_of_log(args.file) or "unknown"
     conf = zenoh_from_args(args)
-    # replay exists to publish: failing to open Zenoh is an error, and it must not drop messages
-    sink = None if conf is None else ZenohSink(conf, robot, "replay", required=True, block=True,
-                                               root=args.prefix or ROOT)
+    fox = foxglove_from_args(args)
+    sink = None
     try:
-        stats = replay_log(args.file, sink.write if sink else (lambda r: None), rate=args.rate,
+        # replay exists to publish: failing to open Zenoh is an error, and it must not drop messages
+        sink = None if conf is None else ZenohSink(conf, robot, "replay", required=True, block=True,
+                                                   root=args.prefix or ROOT)
+        outputs = [s.write for s in (sink, fox) if s is not None]
+
+        def publish(record) -> None:
+            for write in outputs:
+                write(record)
+
+        stats = replay_log(args.file, publish, rate=args.rate,
                            loop=args.loop, prefix=args.prefix, robot_id=args.robot_id, progress=sys.stderr)
         if sink:
             sink.flush(5.0)
     finally:
         if sink:
             sink.close()
+        if fox is not None:
+            fox.close()
     print(summary_line(stats), file=sys.stderr)
     return 0

@@ -80,8 +80,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "trajectory where it paused if fresh state comes within S seconds "
                         "(default 0: abort); the result counts resumes/outage_s and is degraded")
     from ..telemetry.zenoh_config import add_zenoh_arguments
+    from ._foxglove import add_foxglove_argument
 
     add_zenoh_arguments(p)
+    add_foxglove_argument(p)
     p.set_defaults(func=run)
 
 
@@ -102,10 +104,12 @@ def _positive(name: str, value: float) -> float:
     return value
 
 
-def zenoh_sinks(args: argparse.Namespace, process: str = "run"):
-    """A `sinks(robot_id)` factory for run_tracking from the zenoh flags (None with --no-zenoh)."""
+def zenoh_sinks(args: argparse.Namespace, process: str = "run", extra: list[Any] | None = None):
+    """A `sinks(robot_id)` factory for run_tracking from the zenoh flags (None with --no-zenoh),
+    plus the `extra` sinks (e.g. the Foxglove live view) either way."""
+    extra = [s for s in extra or [] if s is not None]
     if getattr(args, "no_zenoh", False):
-        return None
+        return (lambda robot_id: list(extra)) if extra else None
     from ..telemetry.zenoh_config import zenoh_from_args
 
     zenoh_from_args(args)  # a bad --zenoh-config fails now, before the robot is opened
@@ -113,14 +117,12 @@ def zenoh_sinks(args: argparse.Namespace, process: str = "run"):
     def make(robot_id: str) -> list[Any]:
         from ..telemetry.zenoh_sink import sink_from_args
 
-        return [sink_from_args(args, robot_id, process)]
+        return [sink_from_args(args, robot_id, process), *extra]
 
     return make
 
 
 def run(args: argparse.Namespace) -> int:
-    from controller.runner import run_tracking
-
     if not (math.isfinite(args.settle) and args.settle >= 0):
         raise UsageError(f"--settle must be >= 0 seconds, got {args.settle}")
     _positive("--timeout", args.timeout)
@@ -131,15 +133,14 @@ def run(args: argparse.Namespace) -> int:
     ie = parse_initial_error(args.initial_error)
     if args.realtime and not (args.robot.startswith("sim://") or args.scenario):
         pass  # real robots always run in real time; the flag is harmless there
-    result = run_tracking(
-        args.robot, args.trajectory, controller=args.controller, gains=args.gains, initial_error=ie,
-        pose_source=args.pose_source, command=args.command_mode, settle_s=args.settle,
-        realtime=True if args.realtime else None, scenario=args.scenario,
-        sim_overrides=args.sim_set or None, log_path=args.log, sinks=zenoh_sinks(args),
-        robot_params=args.robot_params, robot_id=args.robot_id, baud=args.baud,
-        connect_timeout_s=args.timeout, link_timeout_s=args.link_timeout, stale_s=args.stale,
-        resume_s=args.resume,
-        anchor=not args.no_anchor)
+    from ._foxglove import foxglove_from_args
+
+    fox = foxglove_from_args(args)  # a taken port fails now (69), before the robot is opened
+    try:
+        result = _run(args, ie, fox)
+    finally:
+        if fox is not None:
+            fox.close()
     out = result.as_dict()
     if args.json:
         print(json.dumps(out, separators=(",", ":")))
@@ -151,6 +152,20 @@ def run(args: argparse.Namespace) -> int:
     if result.interrupted == "SIGINT":
         return 130
     return 1 if result.aborted else 0
+
+
+def _run(args: argparse.Namespace, ie: tuple[float, float, float], fox: Any):
+    from controller.runner import run_tracking
+
+    return run_tracking(
+        args.robot, args.trajectory, controller=args.controller, gains=args.gains, initial_error=ie,
+        pose_source=args.pose_source, command=args.command_mode, settle_s=args.settle,
+        realtime=True if args.realtime else None, scenario=args.scenario,
+        sim_overrides=args.sim_set or None, log_path=args.log, sinks=zenoh_sinks(args, extra=[fox]),
+        robot_params=args.robot_params, robot_id=args.robot_id, baud=args.baud,
+        connect_timeout_s=args.timeout, link_timeout_s=args.link_timeout, stale_s=args.stale,
+        resume_s=args.resume,
+        anchor=not args.no_anchor)
 
 
 TABLE_ROWS = (

@@ -56,6 +56,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--reconnect-max", type=float, default=5.0, metavar="S",
                    help="longest wait between reconnection attempts (default 5)")
     add_zenoh_arguments(p)
+    from ._foxglove import add_foxglove_argument
+
+    add_foxglove_argument(p, "the view shows state, the driven path and cmd/run trajectories")
     p.set_defaults(func=run)
 
 
@@ -133,8 +136,12 @@ def run(args: argparse.Namespace) -> int:
                                     reconnect_initial_s=options.reconnect_initial_s,
                                     reconnect_max_s=options.reconnect_max_s)
 
+    from ._foxglove import foxglove_from_args
+
+    fox = foxglove_from_args(args)  # a taken port fails now (69), before the robot is opened
     service = RobotService(open_robot, options, zenoh_session=opener, log_path=_log_path(args.log),
-                           robot_id=args.robot_id, notifier=Notifier())
+                           robot_id=args.robot_id, notifier=Notifier(),
+                           extra_sinks=[fox] if fox is not None else None)
 
     # First SIGINT/SIGTERM: a clean stop (the loop ends within a quarter second, then stop,
     # ENABLE 0, CLOSE, MCAP finished). A second one interrupts whatever is still waiting.
@@ -157,3 +164,5 @@ def run(args: argparse.Namespace) -> int:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        if fox is not None:
+            fox.close()

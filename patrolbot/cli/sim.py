@@ -50,9 +50,15 @@ def register(subparsers) -> None:
     # Ground truth on patrolbot/<robot>/sim/truth: off unless a Zenoh flag (or $ZENOH_CONFIG) asks
     # for it, so a plain emulator for ARIA clients opens no Zenoh session at all.
     add_zenoh_arguments(p)
+    from ._foxglove import add_foxglove_argument
+
+    add_foxglove_argument(p, "shows each robot's ground truth (sim/truth, viz/truth, viz/truth_path)")
     p.epilog = ("ground truth: with --zenoh-config FILE|default|lan|secured, --zenoh-connect or "
                 "--zenoh-listen (or $ZENOH_CONFIG), each robot's true pose and speed is published on "
-                "patrolbot/<robot>/sim/truth once per SIP period; off by default and with --no-zenoh.")
+                "patrolbot/<robot>/sim/truth once per SIP period (with viz/truth and viz/truth_path for "
+                "the 3D view); off by default and with --no-zenoh. --foxglove serves the same records "
+                "to Foxglove. The emulator publishes no state/** itself: run `patrolbot serve "
+                "tcp://127.0.0.1:8101` (or `patrolbot run`) beside it for the robot's own telemetry.")
     p.set_defaults(func=run)
 
 
@@ -101,17 +107,23 @@ def run(args: argparse.Namespace) -> int:
         pass
     truth = _truth_session(args)  # before binding: a bad Zenoh config fails fast (78/69)
     publisher = None
+    fox = None
     try:
+        from ._foxglove import foxglove_from_args
+
+        fox = foxglove_from_args(args)  # a taken port fails now (69)
         server.start()
     except BaseException:
         if truth is not None:
             truth.close()
+        if fox is not None:
+            fox.close()
         raise
     try:
-        if truth is not None:
+        if truth is not None or fox is not None:
             from ..service.sim_truth import TruthPublisher
 
-            publisher = TruthPublisher(server, truth).start()
+            publisher = TruthPublisher(server, truth, [fox]).start()
         for ep in server.endpoints:
             print(ready_line(ep, args.json), flush=True)
         # The dispatcher turns SIGTERM into Terminated (a KeyboardInterrupt) in this thread.
@@ -128,6 +140,8 @@ def run(args: argparse.Namespace) -> int:
         server.stop()
         if truth is not None:
             truth.close()
+        if fox is not None:
+            fox.close()
     return 0
 
 

@@ -101,10 +101,11 @@ class RobotService:
 
     def __init__(self, open_robot: Callable[[], Any], options: ServiceOptions | None = None, *,
                  zenoh_session: Callable[[], Any] | None = None, log_path: str | None = None,
-                 robot_id: str | None = None, notifier: Any = None, trajectory_runs: bool = True) -> None:
+                 robot_id: str | None = None, notifier: Any = None, trajectory_runs: bool = True,
+                 extra_sinks: list[Any] | None = None) -> None:
         """`open_robot()` returns a connected Robot (UnavailableError if it cannot);
         `zenoh_session()` opens the session (or returns None: no Zenoh); `trajectory_runs=False`
-        refuses cmd/run."""
+        refuses cmd/run; `extra_sinks` get every record too (e.g. the Foxglove live view)."""
         self.options = options or ServiceOptions()
         self._open_robot = open_robot
         self._open_zenoh = zenoh_session
@@ -112,6 +113,8 @@ class RobotService:
         self.robot_id = robot_id
         self.notifier = notifier
         self.trajectory_runs = trajectory_runs
+        self.extra_sinks = list(extra_sinks or [])
+        self.viz: Any = None  # the VizTracker drawing the 3D scene into the telemetry
         self.counters = CommandCounters()
         self.robot: Any = None
         self.bus: TelemetryBus | None = None
@@ -235,6 +238,11 @@ class RobotService:
 
             self.mcap = McapLogger(self.log_path, metadata=self._metadata())
             self.bus.add_sink(self.mcap)
+        for sink in self.extra_sinks:
+            self.bus.add_sink(sink)
+        from ..telemetry.viz import attach_viz
+
+        self.viz = attach_viz(self.bus)
         self._publish_info()
 
     def _metadata(self) -> dict[str, dict[str, Any]]:
@@ -503,7 +511,7 @@ class RobotService:
                           f"{list(req.initial_error)}")
         result: dict[str, Any]
         try:
-            result = run_trajectory(self.robot, self.bus, req, reference, self._run_cancel)
+            result = run_trajectory(self.robot, self.bus, req, reference, self._run_cancel, viz=self.viz)
         except PatrolbotError as exc:
             result = {"aborted": True, "reason": str(exc)}
         except Exception as exc:  # a bug in a run must not end the service

@@ -47,8 +47,11 @@ def prepare_run(cmd: Run, limits_mm: tuple[float, float], params: Any) -> Any:
         raise CommandRejected("rejected", f"cmd/run: {exc}") from None
 
 
-def run_trajectory(robot: Any, bus: Any, cmd: Run, reference: Any, cancel: threading.Event) -> dict[str, Any]:
-    """Track `reference` on `robot` until it ends or `cancel` is set; the result dict (run --json shape)."""
+def run_trajectory(robot: Any, bus: Any, cmd: Run, reference: Any, cancel: threading.Event,
+                   viz: Any = None) -> dict[str, Any]:
+    """Track `reference` on `robot` until it ends or `cancel` is set; the result dict (run --json shape).
+
+    `viz` is the service's VizTracker (on `bus`): it draws the run's reference path and progress."""
     from controller.runner import run_tracking
 
     def on_cycle(k: int, state: Any, out: Any) -> None:  # noqa: ARG001
@@ -59,7 +62,8 @@ def run_trajectory(robot: Any, bus: Any, cmd: Run, reference: Any, cancel: threa
     result = run_tracking(robot, reference, controller=cmd.controller,
                           initial_error=(ex, ey, math.radians(deg)), settle_s=cmd.settle_s,
                           sinks=lambda rid: [_Forward(bus)] if bus is not None else [],
-                          on_cycle=on_cycle, link_timeout_s=robot.link_timeout_s)
+                          on_cycle=on_cycle, link_timeout_s=robot.link_timeout_s,
+                          viz=viz if viz is not None else False)
     out = result.as_dict()
     if cancel.is_set():
         out["reason"] = "cancelled"

@@ -19,15 +19,26 @@ log = logging.getLogger("patrolbot.sim")
 
 
 class TruthPublisher:
-    """Publishes sim/truth for every robot of a started `EmulatorServer` on `session`."""
+    """Publishes sim/truth for every robot of a started `EmulatorServer` on `session` (or None),
+    and to `extra_sinks` (e.g. the Foxglove live view), with the scene records derived from it
+    (viz/truth, viz/truth_path: telemetry.viz)."""
 
-    def __init__(self, server: Any, session: Any) -> None:
+    def __init__(self, server: Any, session: Any, extra_sinks: list[Any] | None = None) -> None:
+        from ..telemetry.bus import TelemetryBus
+        from ..telemetry.viz import attach_viz
         from ..telemetry.zenoh_sink import ZenohSink
 
         self.server = server
         self.session = session
         self.emulators = [server.robot(i) for i in range(server.robots)]
-        self.sinks = [ZenohSink(None, emu.robot_id, "emulator", session=session) for emu in self.emulators]
+        self.sinks = [ZenohSink(None, emu.robot_id, "emulator", session=session) if session is not None
+                      else None for emu in self.emulators]
+        self.extra_sinks = [s for s in extra_sinks or [] if s is not None]
+        self.buses = []
+        for emu, sink in zip(self.emulators, self.sinks):
+            bus = TelemetryBus(emu.robot_id, [s for s in (sink, *self.extra_sinks) if s is not None])
+            attach_viz(bus)
+            self.buses.append(bus)
         self.published = 0
         cycle = self.emulators[0].sip_cycle_s if self.emulators else 0.1
         # the SIP period in wall time (scaled clocks run faster); lockstep samples at the nominal one
@@ -43,7 +54,7 @@ class TruthPublisher:
     def sample(self) -> int:
         """Publish one truth record per robot whose clock moved since the last sample; how many."""
         n = 0
-        for i, (emu, sink) in enumerate(zip(self.emulators, self.sinks)):
+        for i, (emu, bus) in enumerate(zip(self.emulators, self.buses)):
             with emu.lock:
                 fw = emu.firmware
                 vt = fw.now
@@ -53,7 +64,7 @@ class TruthPublisher:
                 continue
             self._last_vt[i] = vt
             t = time.time_ns()
-            sink.write(rec.make_record(emu.robot_id, "sim/truth", rec.sim_truth(t, vt, x, y, th, v, w), t))
+            bus.write(rec.make_record(emu.robot_id, "sim/truth", rec.sim_truth(t, vt, x, y, th, v, w), t))
             n += 1
         self.published += n
         return n
@@ -75,5 +86,5 @@ class TruthPublisher:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(2.0)
-        for sink in self.sinks:
-            sink.close()
+        for bus in self.buses:
+            bus.close()  # the Zenoh sinks; a shared extra sink is closed once (idempotent)

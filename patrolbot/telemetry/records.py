@@ -32,8 +32,16 @@ STREAMS: dict[str, str] = {
     "control/command": "patrolbot.ControlCommand",
     "control/timing": "patrolbot.LoopTiming",
     "control/summary": "patrolbot.RunSummary",  # once, at the end of a run: the run --json object
+    "control/trajectory": "patrolbot.TrajectoryProgress",  # 1 Hz during a run: what is tracked, how far
     "sim/truth": "patrolbot.SimTruth",
     "log": "foxglove.Log",
+    # the 3D scene (telemetry.viz derives them from the streams above; in MCAP and on Zenoh too)
+    "viz/reference_path": "foxglove.PosesInFrame",
+    "viz/actual_path": "foxglove.PosesInFrame",
+    "viz/truth_path": "foxglove.PosesInFrame",
+    "viz/reference_point": "foxglove.PoseInFrame",
+    "viz/truth": "foxglove.PoseInFrame",
+    "viz/robot": "foxglove.SceneUpdate",
 }
 COMMAND_SCHEMA = "patrolbot.Command"  # every cmd/<name> stream
 _DUMPS = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
@@ -239,3 +247,60 @@ def command_received(t_ns: int, name: str, payload: Any, accepted: bool,
     """patrolbot.Command: a command as received, for the audit trail (stream `cmd/<name>`)."""
     return {"timestamp": stamp(t_ns), "name": name, "payload": payload, "accepted": bool(accepted),
             "reason": reason}
+
+
+# ---- the 3D scene (foxglove.PosesInFrame, foxglove.SceneUpdate) and run progress ------------
+
+ROBOT_BODY_M = (0.59, 0.48, 0.38)  # PatrolBot body, length x width x height (m)
+
+
+def pose3d(x: float, y: float, theta: float) -> dict[str, Any]:
+    """A foxglove Pose (position + orientation) of a planar pose."""
+    return {"position": {"x": float(x), "y": float(y), "z": 0.0}, "orientation": _quat(theta)}
+
+
+def poses_in_frame(t_ns: int, poses: list[dict[str, Any]], frame_id: str = "odom") -> dict[str, Any]:
+    """foxglove.PosesInFrame: `poses` are `pose3d(...)` dicts (a path the 3D panel draws as a line)."""
+    return {"timestamp": stamp(t_ns), "frame_id": frame_id, "poses": poses}
+
+
+def color(r: float, g: float, b: float, a: float = 1.0) -> dict[str, float]:
+    """A foxglove Color, channels 0..1."""
+    return {"r": float(r), "g": float(g), "b": float(b), "a": float(a)}
+
+
+def robot_scene(t_ns: int, body: tuple[float, float, float] = ROBOT_BODY_M, frame_id: str = "base_link",
+                label: str = "") -> dict[str, Any]:
+    """foxglove.SceneUpdate: entity `body` locked to base_link, a cube to scale and a heading arrow."""
+    length, width, height = (float(v) for v in body)
+    ident = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+    entity = {
+        "timestamp": stamp(t_ns), "frame_id": frame_id, "id": "body", "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": True, "metadata": [{"key": "size_m", "value": f"{length} x {width} x {height}"}],
+        "arrows": [{"pose": {"position": {"x": 0.0, "y": 0.0, "z": height + 0.02}, "orientation": ident},
+                    "shaft_length": 0.6 * length, "shaft_diameter": 0.04, "head_length": 0.12,
+                    "head_diameter": 0.1, "color": color(1.0, 1.0, 1.0, 1.0)}],
+        "cubes": [{"pose": {"position": {"x": 0.0, "y": 0.0, "z": height / 2}, "orientation": ident},
+                   "size": {"x": length, "y": width, "z": height}, "color": color(0.16, 0.5, 0.73, 0.8)}],
+        "spheres": [], "cylinders": [], "lines": [], "triangles": [],
+        "texts": ([{"pose": {"position": {"x": 0.0, "y": 0.0, "z": height + 0.25}, "orientation": ident},
+                    "billboard": True, "font_size": 14.0, "scale_invariant": True,
+                    "color": color(1.0, 1.0, 1.0, 1.0), "text": label}] if label else []),
+        "models": [],
+    }
+    return {"deletions": [], "entities": [entity]}
+
+
+def trajectory_progress(t_ns: int, name: str, label: str, controller: str, duration_s: float,
+                        settle_s: float, length_m: float, t: float, reference_distance_m: float,
+                        distance_m: float, state: str = "running") -> dict[str, Any]:
+    """patrolbot.TrajectoryProgress: what is tracked and how far along it the run is.
+
+    `percent` is of the reference's duration (100 once it ends; `state` is then "settling");
+    `state`: running | settling | finished.
+    """
+    percent = 100.0 if duration_s <= 0 else max(0.0, min(100.0, 100.0 * t / duration_s))
+    return {"timestamp": stamp(t_ns), "name": name, "label": label, "controller": controller,
+            "duration_s": float(duration_s), "settle_s": float(settle_s), "length_m": float(length_m),
+            "t": float(t), "percent": float(percent), "reference_distance_m": float(reference_distance_m),
+            "distance_m": float(distance_m), "state": state}

@@ -49,9 +49,42 @@ FRAME_TRANSFORM = _obj(
     {"timestamp": TIME, "parent_frame_id": STR, "child_frame_id": STR, "translation": VEC3, "rotation": QUAT}
 )
 
+COLOR = _obj({"r": NUM, "g": NUM, "b": NUM, "a": NUM})
+DURATION = _obj({"sec": INT, "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}})
+ANY_LIST: dict[str, Any] = {"type": "array", "items": ANY_OBJ}
+SCENE_ENTITY = _obj({
+    "timestamp": TIME,
+    "frame_id": STR,
+    "id": STR,
+    "lifetime": DURATION,  # 0 = until replaced
+    "frame_locked": BOOL,
+    "metadata": {"type": "array", "items": _obj({"key": STR, "value": STR})},
+    "arrows": {"type": "array", "items": _obj({
+        "pose": POSE, "shaft_length": NUM, "shaft_diameter": NUM, "head_length": NUM, "head_diameter": NUM,
+        "color": COLOR})},
+    "cubes": {"type": "array", "items": _obj({"pose": POSE, "size": VEC3, "color": COLOR})},
+    "spheres": ANY_LIST,
+    "cylinders": ANY_LIST,
+    "lines": ANY_LIST,
+    "triangles": ANY_LIST,
+    "texts": {"type": "array", "items": _obj({
+        "pose": POSE, "billboard": BOOL, "font_size": NUM, "scale_invariant": BOOL, "color": COLOR,
+        "text": STR})},
+    "models": ANY_LIST,
+})
+
 _BODIES: dict[str, dict[str, Any]] = {
     "foxglove.PoseInFrame": _obj({"timestamp": TIME, "frame_id": STR, "pose": POSE}),
     "foxglove.FrameTransforms": _obj({"transforms": {"type": "array", "items": FRAME_TRANSFORM}}),
+    "foxglove.PosesInFrame": _obj({"timestamp": TIME, "frame_id": STR, "poses": {"type": "array",
+                                                                                "items": POSE}}),
+    "foxglove.SceneUpdate": _obj({
+        # deletion type: Foxglove's enum, 0 MATCHING_ID, 1 ALL
+        "deletions": {"type": "array", "items": _obj({"timestamp": TIME, "type": {"type": "integer",
+                                                                                 "enum": [0, 1]},
+                                                      "id": STR})},
+        "entities": {"type": "array", "items": SCENE_ENTITY},
+    }),
     "foxglove.Log": _obj(
         {
             "timestamp": TIME,
@@ -128,6 +161,22 @@ _BODIES: dict[str, dict[str, Any]] = {
             "late": {"type": "integer", "minimum": 0},
             "missed": {"type": "integer", "minimum": 0},
             "sip_to_command_s": _nullable(NUM),
+        }
+    ),
+    "patrolbot.TrajectoryProgress": _obj(
+        {
+            "timestamp": TIME,
+            "name": STR,
+            "label": STR,
+            "controller": STR,
+            "duration_s": NUM,
+            "settle_s": NUM,
+            "length_m": NUM,
+            "t": NUM,
+            "percent": NUM,
+            "reference_distance_m": NUM,
+            "distance_m": NUM,
+            "state": {"type": "string", "enum": ["running", "settling", "finished"]},
         }
     ),
     "patrolbot.SimTruth": _obj(

@@ -1,0 +1,170 @@
+"""The Foxglove layout for one robot: a 3D scene, the tracking plots, battery and link health, the run.
+
+`layout(robot_id)` returns the document in the app's *exported* format (`configById` + `layout`
+tree), the one Layouts → "Import from file…" loads; `configs/foxglove/patrolbot.json` is
+`layout("emu0001")` (a test keeps the two equal). Topic names are baked in, so a robot with
+another id needs its own file: `patrolbot foxglove-layout --robot ID --out FILE`. The same
+layout works on a live view (`--foxglove`) and on an MCAP log, since both carry the same topics
+and fields. `layout_reads(doc)` lists every topic and field path a layout reads (for tests).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from typing import Any
+
+from .records import ROOT, check_robot_id
+
+DEFAULT_ROBOT = "emu0001"  # the emulator's first robot; `patrolbot foxglove-layout --robot ID` for others
+_PLAIN_TOPIC = re.compile(r"^[A-Za-z0-9_/]+$")
+
+# colours (RGB hex) per series
+GREEN, ORANGE, GREY, RED, BLUE, PURPLE, TEAL, YELLOW = ("#2ecc71", "#e67e22", "#95a5a6", "#e74c3c",
+                                                        "#3498db", "#9b59b6", "#1abc9c", "#f1c40f")
+
+
+def _topic(robot_id: str, stream: str) -> str:
+    return f"{ROOT}/{robot_id}/{stream}"
+
+
+def message_path(topic: str, field: str) -> str:
+    """`topic.field` in Foxglove's message-path syntax (a topic with other characters is quoted)."""
+    t = topic if _PLAIN_TOPIC.match(topic) else json.dumps(topic)
+    return f"{t}.{field}"
+
+
+def _series(robot_id: str, stream: str, field: str, label: str, color: str) -> dict[str, Any]:
+    return {"value": message_path(_topic(robot_id, stream), field), "label": label, "color": color,
+            "enabled": True, "timestampMethod": "receiveTime"}
+
+
+def _plot(title: str, series: list[dict[str, Any]]) -> dict[str, Any]:
+    return {"foxglovePanelTitle": title, "paths": series, "showLegend": True, "legendDisplay": "floating",
+            "xAxisVal": "timestamp", "isSynced": True, "followingViewWidth": 30}
+
+
+def _raw(title: str, topic: str) -> dict[str, Any]:
+    path = topic if _PLAIN_TOPIC.match(topic) else json.dumps(topic)
+    return {"foxglovePanelTitle": title, "topicPath": path, "expansion": "all"}
+
+
+def _split(first: Any, second: Any, direction: str, percent: float) -> dict[str, Any]:
+    return {"first": first, "second": second, "direction": direction, "splitPercentage": percent}
+
+
+def layout(robot_id: str = DEFAULT_ROBOT) -> dict[str, Any]:
+    """The PatrolBot layout for `robot_id` in Foxglove's exported-layout format."""
+    rid = check_robot_id(robot_id)
+
+    def line(color: str, width: float = 0.03) -> dict[str, Any]:
+        return {"visible": True, "type": "line", "lineWidth": width, "gradient": [color + "ff", color + "ff"]}
+
+    def arrow(color: str) -> dict[str, Any]:
+        return {"visible": True, "type": "arrow", "color": color + "ff", "arrowScale": [0.3, 0.06, 0.06]}
+
+    scene = {
+        "foxglovePanelTitle": f"{rid}: odom frame (grid 1 m), robot to scale",
+        "followTf": "base_link",
+        "fixedFrame": "odom",
+        "followMode": "follow-position",
+        "cameraState": {"perspective": False, "distance": 8, "phi": 0, "thetaOffset": 0,
+                        "targetOffset": [0, 0, 0]},
+        "scene": {"transforms": {"showLabel": True, "axisSize": 0.5}},
+        "topics": {
+            _topic(rid, "viz/reference_path"): line(GREEN),
+            _topic(rid, "viz/actual_path"): line(ORANGE),
+            _topic(rid, "viz/truth_path"): line(GREY, 0.02),
+            _topic(rid, "viz/robot"): {"visible": True},
+            _topic(rid, "viz/reference_point"): arrow(GREEN),
+            _topic(rid, "viz/truth"): arrow(GREY),
+            _topic(rid, "state/pose"): arrow(ORANGE),
+        },
+        "layers": {"grid": {"layerId": "foxglove.Grid", "visible": True, "frameId": "odom", "size": 20,
+                            "divisions": 20}},
+    }
+    panels: dict[str, Any] = {
+        "3D!scene": scene,
+        "Plot!errors": _plot("tracking errors (robot frame)", [
+            _series(rid, "control/error", "xe", "xe [m]", RED),
+            _series(rid, "control/error", "ye", "ye [m]", BLUE),
+            _series(rid, "control/error", "theta_e", "θe [rad]", PURPLE)]),
+        "Plot!v": _plot("v [m/s]: desired / commanded / measured", [
+            _series(rid, "control/reference", "v", "v desired [m/s]", GREEN),
+            _series(rid, "control/command", "v", "v commanded [m/s]", ORANGE),
+            _series(rid, "state/odom", "v", "v measured [m/s]", BLUE)]),
+        "Plot!omega": _plot("ω [rad/s]: desired / commanded / measured", [
+            _series(rid, "control/reference", "omega", "ω desired [rad/s]", GREEN),
+            _series(rid, "control/command", "omega", "ω commanded [rad/s]", ORANGE),
+            _series(rid, "state/odom", "omega", "ω measured [rad/s]", BLUE)]),
+        "Plot!surfaces": _plot("sliding surfaces", [
+            _series(rid, "control/surfaces", "s1", "s1", TEAL),
+            _series(rid, "control/surfaces", "s2", "s2", YELLOW)]),
+        "Plot!health": _plot("battery [V] and SIP rate [Hz]", [
+            _series(rid, "state/battery", "voltage", "battery [V]", YELLOW),
+            _series(rid, "state/link", "counters.sip_rate_hz", "SIP rate [Hz]", TEAL),
+            _series(rid, "state/link", "counters.checksum_errors", "checksum errors", RED)]),
+        "RawMessages!link": _raw("link health", _topic(rid, "state/link")),
+        "RawMessages!trajectory": _raw("trajectory progress", _topic(rid, "control/trajectory")),
+        "RawMessages!summary": _raw("run summary (at the end of a run)", _topic(rid, "control/summary")),
+    }
+    tree = _split(
+        _split("3D!scene", _split("RawMessages!trajectory", _split("RawMessages!summary", "RawMessages!link",
+                                                                    "row", 50), "row", 34),
+               "column", 70),
+        _split("Plot!errors", _split("Plot!v", _split("Plot!omega", _split("Plot!surfaces", "Plot!health",
+                                                                           "column", 50),
+                                                      "column", 33), "column", 25), "column", 20),
+        "row", 55)
+    return {"configById": panels, "globalVariables": {}, "userNodes": {}, "playbackConfig": {"speed": 1},
+            "layout": tree}
+
+
+def dumps(doc: dict[str, Any]) -> str:
+    """The file's text (what `patrolbot foxglove-layout` writes and configs/foxglove/ ships)."""
+    return json.dumps(doc, indent=2, ensure_ascii=False) + "\n"
+
+
+# ---- reading a layout back (tests: every topic and field it names must be published) ----------
+
+def split_path(path: str) -> tuple[str, list[str]]:
+    """`topic.a.b` / `"quoted-topic".a.b` -> (topic, ["a", "b"])."""
+    if path.startswith('"'):
+        end = path.index('"', 1)
+        topic, rest = json.loads(path[:end + 1]), path[end + 1:]
+    else:
+        topic, _, rest = path.partition(".")
+        rest = "." + rest if rest else ""
+    fields = [f for f in rest.split(".") if f] if rest else []
+    return topic, fields
+
+
+def _leaves(node: Any) -> list[str]:
+    if isinstance(node, str):
+        return [node]
+    return _leaves(node["first"]) + _leaves(node["second"])
+
+
+def layout_reads(doc: dict[str, Any]) -> dict[str, set[tuple[str, ...]]]:
+    """{topic: {field path, ...}} for every panel in the tree (an empty tuple: the whole message)."""
+    out: dict[str, set[tuple[str, ...]]] = {}
+    for pid in _leaves(doc["layout"]):
+        cfg = doc["configById"][pid]
+        kind = pid.split("!", 1)[0]
+        if kind == "3D":
+            for topic, tcfg in cfg.get("topics", {}).items():
+                if tcfg.get("visible"):
+                    out.setdefault(topic, set()).add(())
+        elif kind == "Plot":
+            for s in cfg["paths"]:
+                topic, fields = split_path(s["value"])
+                out.setdefault(topic, set()).add(tuple(fields))
+        elif kind in ("RawMessages", "Table"):
+            topic, fields = split_path(cfg["topicPath"])
+            out.setdefault(topic, set()).add(tuple(fields))
+        else:
+            raise ValueError(f"layout_reads: panel type {kind!r} is not known here")
+    return out
+
+
+__all__ = ["DEFAULT_ROBOT", "dumps", "layout", "layout_reads", "message_path", "split_path"]
