@@ -92,7 +92,7 @@ class FoxgloveSink:
         self._latest: dict[str, Record] = {}
         self._lock = threading.Lock()
         self._closed = False
-        listener = _Listener(self)
+        listener = _listener(fg, self)
         try:
             self.server = fg.start_server(name=name, host=endpoint.host, port=endpoint.port,
                                           context=self.context, server_listener=listener,
@@ -164,16 +164,16 @@ class FoxgloveSink:
             log.warning("stopping the foxglove server: %s", exc)
 
 
-class _Listener:
-    """foxglove ServerListener: only on_subscribe matters (called on an SDK thread; kept short)."""
+def _listener(fg: Any, sink: FoxgloveSink) -> Any:
+    """A foxglove ServerListener (the SDK's no-op methods) re-sending static topics on subscribe."""
 
-    def __init__(self, sink: FoxgloveSink) -> None:
-        self._sink = sink
+    class Listener(fg.ServerListener):
+        def on_subscribe(self, client: Any, channel: Any) -> None:  # noqa: ARG002 - on an SDK thread
+            topic = getattr(channel, "topic", None)
+            if topic:
+                sink._on_subscribe(topic)
 
-    def on_subscribe(self, client: Any, channel: Any) -> None:  # noqa: ARG002
-        topic = getattr(channel, "topic", None)
-        if topic:
-            self._sink._on_subscribe(topic)
+    return Listener()
 
 
 def _bind_message(endpoint: Endpoint, exc: BaseException) -> str:
