@@ -14,10 +14,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser(
         "dashboard", help="live terminal dashboard of the robots on Zenoh",
-        description="Show every robot seen on Zenoh (by its liveliness tokens): pose, tracking "
-                    "errors, velocities, battery, link health and loop timing, redrawn at --rate. "
-                    "Works on a live run or serve and on a replay (use --prefix for a replay "
-                    "with --prefix). Ctrl-C quits.",
+        description="Show every robot seen on Zenoh (by its liveliness tokens): motors and e-stop, "
+                    "pose, tracking errors with sparklines, velocities, battery, link health, loop "
+                    "timing and the trajectory run with its progress, redrawn at --rate and fitted "
+                    "to the terminal (resizes are followed). The header says whether a Zenoh peer "
+                    "was reached and, with no robot seen, what to start. Works on a live run or "
+                    "serve and on a replay (use --prefix for a replay with --prefix). Keys: q quits, "
+                    "space pauses; Ctrl-C quits too.",
         epilog="examples:\n  patrolbot dashboard\n"
                "  patrolbot dashboard --zenoh-mode client --zenoh-connect tcp/192.168.1.10:7447\n"
                "  patrolbot dashboard --prefix replay --robot emu0001 --plain --frames 10",
@@ -62,12 +65,14 @@ def run(args: argparse.Namespace) -> int:
     session = open_session(conf)
     model = DashboardModel(prefix, args.robot)
     feed = ZenohFeed(session, model)
+    model.zenoh_status = feed.status
+    keys = sys.stdin.fileno() if sys.stdin is not None and sys.stdin.isatty() else None
     try:
         if args.once:
             run_dashboard(model, sys.stdout, rate=args.rate, frames=1, plain=True, wait_s=args.wait)
         else:
             run_dashboard(model, sys.stdout, rate=args.rate, frames=args.frames,
-                          plain=True if args.plain else None)
+                          plain=True if args.plain else None, keys_fd=keys)
     finally:
         feed.close()
         try:

@@ -1,14 +1,22 @@
 """Live terminal dashboard over Zenoh: robots by liveliness, pose, errors, velocities, link, loop.
 
 `DashboardModel` holds the latest record per robot and stream (fed by Zenoh callbacks, or
-directly in tests) and renders plain text; `run_dashboard` redraws it at a fixed rate, with
-ANSI on a terminal or as plain frames for scripts. Works the same on a live run and a replay.
+directly in tests) and renders plain text: motors and e-stop, pose (and truth), the tracking
+errors with sparklines of their recent history, velocities, battery, link, loop timing, and
+the trajectory run with its progress (time, distance, % done). Its header says whether the
+Zenoh session reached a peer and, when no robot is seen, what to start. `run_dashboard` redraws
+it at a fixed rate, with ANSI on a terminal (fitted to the terminal's size, redrawn at once
+on a resize; keys q quit, space pause) or as plain frames for scripts. Works the same on a
+live run and a replay.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import select
+import signal
 import sys
 import threading
 import time
@@ -29,6 +37,18 @@ LEAVE_ALT = "\x1b[?25h\x1b[?1049l"
 HOME_CLEAR = "\x1b[H"
 CLEAR_TO_END = "\x1b[J"
 CLEAR_EOL = "\x1b[K"
+CLEAR_ALL = "\x1b[2J"
+SPARK_N = 60  # error samples per sparkline (6 s at 10 Hz)
+SPARK = "▁▂▃▄▅▆▇█"
+START_HINT = (
+    "  nothing publishes robot state here yet. Start one of:",
+    "    patrolbot serve sim://                   the bundled emulator, served (state, cmd/vel, cmd/run)",
+    "    patrolbot sim  +  patrolbot serve tcp://127.0.0.1:8101   (patrolbot sim alone publishes only",
+    "                                             sim/truth, and only with a --zenoh-* flag)",
+    "    patrolbot run sim:// --trajectory fig5 --realtime      a tracking run, live",
+    "  on another machine: --zenoh-connect tcp/HOST:7447 here, or --zenoh-config lan on both.",
+)
+FLAG_MOTORS, FLAG_ESTOP = 0x0001, 0x0020  # SIP FLAGS bits (patrolbot.protocol.packets.StandardSip)
 
 
 @dataclass
@@ -42,6 +62,7 @@ class RobotView:
     arrivals: dict[str, deque[float]] = field(default_factory=dict)
     last_rx: float = -math.inf
     samples: int = 0
+    history: dict[str, deque[float]] = field(default_factory=dict)  # xe, ye, theta_e: recent values
 
     def listed(self, now: float) -> bool:
         """Shown when a token is alive, or (never having had one) while its data is fresh."""
@@ -64,10 +85,12 @@ class DashboardModel:
     """Thread-safe store of the latest telemetry per robot; `render()` gives one text frame."""
 
     def __init__(self, prefix: str = ROOT, robot: str | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 zenoh_status: Callable[[], str] | None = None) -> None:
         self.prefix = prefix
         self.robot_filter = None if robot in (None, "all") else robot
         self.clock = clock
+        self.zenoh_status = zenoh_status  # one line about the session (peers reached), or None
         self.robots: dict[str, RobotView] = {}
         self.bad_samples = 0
         self._lock = threading.Lock()
@@ -110,6 +133,11 @@ class DashboardModel:
             v.samples += 1
             q = v.arrivals.setdefault(stream, deque(maxlen=64))
             q.append(t)
+            if stream == "control/error":
+                for k in ("xe", "ye", "theta_e"):
+                    val = payload.get(k)
+                    if isinstance(val, int | float) and not isinstance(val, bool) and math.isfinite(val):
+                        v.history.setdefault(k, deque(maxlen=SPARK_N)).append(float(val))
 
     def on_liveliness(self, key: str, alive: bool) -> None:
         """A liveliness token `<prefix>/<robot>/alive/<process>` appeared (True) or went (False)."""
@@ -135,13 +163,22 @@ class DashboardModel:
     def render(self, now: float | None = None, frame: int = 0, elapsed: float = 0.0) -> list[str]:
         """One frame as lines of text (no ANSI)."""
         t = self.clock() if now is None else now
+        zline = None
+        if self.zenoh_status is not None:  # outside the lock: it asks the Zenoh runtime, whose
+            try:  # callback threads take the lock in on_sample
+                zline = "  " + self.zenoh_status()
+            except Exception:  # a closing session must not break the frame
+                zline = None
         with self._lock:
             shown = [v for _, v in sorted(self.robots.items()) if v.listed(t)]
             lines = [f"patrolbot dashboard  frame {frame}  t=+{elapsed:.2f}s  prefix {self.prefix}  "
                      f"robots: {len(shown)}" + (f"  (only {self.robot_filter})" if self.robot_filter else "")]
+            if zline is not None:
+                lines.append(zline)
             if not shown:
                 lines.append("  waiting for robots (liveliness tokens on "
                              f"{self.prefix}/{self.robot_filter or '*'}/alive/**) ...")
+                lines.extend(START_HINT)
             for v in shown:
                 lines.append("")
                 lines.extend(_robot_lines(v, t))
@@ -191,6 +228,10 @@ def _robot_lines(v: RobotView, now: float) -> list[str]:
     elif quiet > STALE_S:
         head += f"  no data for {quiet:.1f} s"
     out = [head + " " + "=" * max(0, 78 - len(head))]
+    out.append(_robot_state_line(get))
+    if not any(s.startswith("state/") for s in get) and "sim/truth" in get:
+        out.append("  (only the emulator's sim/truth: start `patrolbot serve tcp://127.0.0.1:8101` for its "
+                   "state)")
 
     odom, pose = get.get("state/odom"), get.get("state/pose")
     if odom and isinstance(odom.get("pose"), dict):
@@ -212,8 +253,10 @@ def _robot_lines(v: RobotView, now: float) -> list[str]:
     if err:
         out.append(f"  error     xe {_f(err.get('xe'))} m   ye {_f(err.get('ye'))} m   "
                    f"θe {_deg(err.get('theta_e'))}°{_age(v, 'control/error', now)}")
+        out.extend(_spark_lines(v))
     else:
         out.append("  error     - (no controller running)")
+    out.extend(_run_lines(get, v, now))
     surf = get.get("control/surfaces")
     if surf:
         out.append(f"  surfaces  s1 {_f(surf.get('s1'), '+.4f')}   s2 {_f(surf.get('s2'), '+.4f')}")
@@ -237,6 +280,67 @@ def _robot_lines(v: RobotView, now: float) -> list[str]:
         out.append(f"  loop      period {_f(_ms(tm.get('period_s')), '.1f')} ms   late {tm.get('late', '-')}"
                    f"   missed {tm.get('missed', '-')}"
                    + (f"   SIP->cmd {_f(_ms(lat), '.1f')} ms" if lat is not None else ""))
+    return out
+
+
+def _robot_state_line(get: dict[str, Any]) -> str:
+    sip = get.get("state/sip") or {}
+    fields = sip.get("fields") if isinstance(sip.get("fields"), dict) else {}
+    flags = fields.get("flags")
+    if not isinstance(flags, int) or isinstance(flags, bool):
+        return "  robot     motors -   e-stop -"
+    motors = "on" if flags & FLAG_MOTORS else "OFF"
+    estop = "PRESSED" if flags & FLAG_ESTOP else "released"
+    wh = get.get("state/wheels") or {}
+    stall = [s for s, k in (("left", "left_stall"), ("right", "right_stall")) if wh.get(k)]
+    return (f"  robot     motors {motors}   e-stop {estop}"
+            + (f"   STALL {' '.join(stall)}" if stall else ""))
+
+
+def sparkline(values: list[float] | deque[float], width: int = SPARK_N) -> str:
+    """Values as block characters on a scale symmetric about zero (mid block = 0)."""
+    vals = list(values)[-width:]
+    if not vals:
+        return ""
+    top = max(abs(x) for x in vals) or 1.0
+    n = len(SPARK) - 1
+    return "".join(SPARK[max(0, min(n, round((x / top + 1.0) / 2.0 * n)))] for x in vals)
+
+
+def _spark_lines(v: RobotView) -> list[str]:
+    out = []
+    for key, label, scale, unit in (("xe", "xe", 1.0, "m"), ("ye", "ye", 1.0, "m"),
+                                    ("theta_e", "θe", math.degrees(1.0), "°")):
+        hist = v.history.get(key)
+        if not hist:
+            continue
+        peak = max(abs(x) for x in hist) * scale
+        out.append(f"    {label:<3} {sparkline(hist):<{SPARK_N}}  |max| {peak:.3f} {unit}")
+    return out
+
+
+def _run_lines(get: dict[str, Any], v: RobotView, now: float) -> list[str]:
+    prog = get.get("control/trajectory")
+    summary = get.get("control/summary")
+    out = []
+    if prog:
+        pct = prog.get("percent")
+        bar_n = 20
+        filled = int(round(bar_n * pct / 100.0)) if isinstance(pct, int | float) else 0
+        out.append(f"  run       {prog.get('controller') or '?'} on {prog.get('name')}   "
+                   f"{_f(prog.get('t'), '.1f')}/{_f(prog.get('duration_s'), '.1f')} s   "
+                   f"[{'#' * filled}{'.' * (bar_n - filled)}] {_f(pct, '.0f')} %   "
+                   f"distance {_f(prog.get('distance_m'), '.2f')}/{_f(prog.get('length_m'), '.2f')} m   "
+                   f"({prog.get('state')}){_age(v, 'control/trajectory', now)}")
+    elif get.get("control/error"):
+        out.append("  run       a controller is running (no trajectory progress record)")
+    else:
+        out.append("  run       - (no trajectory run: `patrolbot run`, or cmd/run to a serve)")
+    if summary:
+        m = summary.get("metrics") if isinstance(summary.get("metrics"), dict) else {}
+        status = f"ABORTED: {summary.get('reason')}" if summary.get("aborted") else "completed"
+        out.append(f"  last run  {status}   max |xe| {_f(m.get('max_xe_m'), '.3f')} m   max |ye| "
+                   f"{_f(m.get('max_ye_m'), '.3f')} m   max |θe| {_f(m.get('max_theta_e_deg'), '.2f')}°")
     return out
 
 
@@ -304,6 +408,21 @@ class ZenohFeed:
         except Exception:  # the session closed meanwhile, or nobody answers: info stays unknown
             pass
 
+    def status(self) -> str:
+        """Whether the session reached anyone: peers and routers connected right now."""
+        try:
+            peers = len(list(self.session.info.peers_zid()))
+            routers = len(list(self.session.info.routers_zid()))
+        except Exception:
+            return "zenoh: session closed"
+        if peers or routers:
+            parts = [f"{peers} peer{'s' if peers != 1 else ''}"]
+            if routers:
+                parts.append(f"{routers} router(s)")
+            return "zenoh: connected to " + ", ".join(parts)
+        return ("zenoh: no peer reached yet (nothing else on this Zenoh network, or the endpoints "
+                "differ: see --zenoh-connect / --zenoh-listen)")
+
     def close(self) -> None:
         for s in self.subs:
             try:
@@ -312,13 +431,71 @@ class ZenohFeed:
                 pass
 
 
+def terminal_size(out: Any) -> tuple[int, int] | None:
+    """(columns, rows) of the terminal `out` writes to, or None (not a terminal)."""
+    try:
+        size = os.get_terminal_size(out.fileno())
+    except (AttributeError, OSError, ValueError):
+        return None
+    return size.columns, size.lines
+
+
+def fit(lines: list[str], size: tuple[int, int] | None) -> list[str]:
+    """Cut lines to the terminal's width and the frame to its height (saying what was left out)."""
+    if size is None:
+        return lines
+    cols, rows = max(10, size[0]), max(3, size[1])
+    out = [ln if len(ln) < cols else ln[:cols - 2] + "…" for ln in lines]
+    if len(out) > rows - 1:
+        hidden = len(out) - (rows - 2)
+        out = out[:rows - 2] + [f"… {hidden} more lines: enlarge the terminal, or --robot ID"[:cols - 1]]
+    return out
+
+
+class _Keys:
+    """q quits, space pauses, from a terminal in cbreak mode (restored on close)."""
+
+    def __init__(self, fd: int | None) -> None:
+        self.fd = fd
+        self.saved = None
+        if fd is not None:
+            import termios
+            import tty
+
+            try:
+                self.saved = termios.tcgetattr(fd)
+                tty.setcbreak(fd, termios.TCSANOW)
+            except termios.error:
+                self.fd = None
+
+    def read(self) -> str:
+        if self.fd is None:
+            return ""
+        try:
+            r, _, _ = select.select([self.fd], [], [], 0)
+            return os.read(self.fd, 256).decode("utf-8", "replace") if r else ""
+        except OSError:
+            return ""
+
+    def close(self) -> None:
+        if self.fd is not None and self.saved is not None:
+            import termios
+
+            try:
+                termios.tcsetattr(self.fd, termios.TCSADRAIN, self.saved)
+            except termios.error:
+                pass
+
+
 def run_dashboard(model: DashboardModel, out: TextIO | None = None, *, rate: float = 5.0,
                   frames: int | None = None, plain: bool | None = None, wait_s: float = 0.0,
-                  stop: threading.Event | None = None) -> int:
-    """Redraw `model` at `rate` Hz until `frames` frames were drawn, `stop` is set or Ctrl-C.
+                  stop: threading.Event | None = None, keys_fd: int | None = None) -> int:
+    """Redraw `model` at `rate` Hz until `frames` frames were drawn, `stop` is set, `q` or Ctrl-C.
 
     `plain` (default: when `out` is not a terminal) prints each frame as a block of lines,
-    otherwise the alternate screen is redrawn in place and restored on exit. Returns frames drawn.
+    otherwise the alternate screen is redrawn in place, fitted to the terminal's size (at once
+    after a resize, SIGWINCH) and restored on exit. `keys_fd` (a terminal) gives q (quit) and
+    space (pause). Returns frames drawn.
     """
     out = sys.stdout if out is None else out
     if plain is None:
@@ -330,19 +507,42 @@ def run_dashboard(model: DashboardModel, out: TextIO | None = None, *, rate: flo
             stop.wait(wait_s)
         else:
             time.sleep(wait_s)
+    resized = threading.Event()
+    old_winch = None
+    if not plain and threading.current_thread() is threading.main_thread():
+        try:
+            old_winch = signal.signal(signal.SIGWINCH, lambda *_: resized.set())
+        except (ValueError, AttributeError):
+            old_winch = None
+    keys = _Keys(None if plain else keys_fd)
     start = anchor = time.monotonic()
+    last_size: tuple[int, int] | None = None
+    paused = False
+    lines: list[str] = []
     if not plain:
         out.write(ENTER_ALT)
     try:
         while frames is None or drawn < frames:
             if stop is not None and stop.is_set():
                 break
+            pressed = keys.read()
+            if "q" in pressed or "Q" in pressed:
+                break
+            if " " in pressed:
+                paused = not paused
             now = time.monotonic()
-            lines = model.render(frame=drawn + 1, elapsed=now - start)
+            if not paused or not lines:
+                lines = model.render(frame=drawn + 1, elapsed=now - start)
             if plain:
                 out.write("\n".join(lines) + "\n\n")
             else:
-                out.write(HOME_CLEAR + "".join(ln + CLEAR_EOL + "\n" for ln in lines) + CLEAR_TO_END)
+                size = terminal_size(out)
+                note = ["  PAUSED (space: go on, q: quit)"] if paused else []
+                shown = fit(lines[:1] + note + lines[1:], size)
+                clear = CLEAR_ALL if size != last_size else ""  # a resize: nothing of the old frame stays
+                last_size = size
+                out.write(clear + HOME_CLEAR + "".join(ln + CLEAR_EOL + "\n" for ln in shown[:-1])
+                          + (shown[-1] + CLEAR_EOL if shown else "") + CLEAR_TO_END)
             out.flush()
             drawn += 1
             if frames is not None and drawn >= frames:
@@ -352,15 +552,34 @@ def run_dashboard(model: DashboardModel, out: TextIO | None = None, *, rate: flo
             if delay < -period:
                 anchor -= delay  # fell behind by a whole frame: re-anchor rather than bursting
             delay = max(0.0, delay)
-            if stop is not None:
-                stop.wait(delay)
-            else:
-                time.sleep(delay)
+            end = time.monotonic() + delay
+            while True:  # wait in slices: a resize or a key redraws at once
+                left = end - time.monotonic()
+                if left <= 0 or resized.is_set():
+                    break
+                if keys.fd is not None:
+                    try:
+                        r, _, _ = select.select([keys.fd], [], [], min(left, 0.05))
+                    except InterruptedError:
+                        r = []
+                    if r:
+                        break
+                elif stop is not None:
+                    if stop.wait(min(left, 0.05)):
+                        break
+                else:
+                    time.sleep(min(left, 0.05))
+            if resized.is_set():
+                resized.clear()
+                anchor = time.monotonic() - drawn * period
     finally:
+        keys.close()
+        if old_winch is not None:
+            signal.signal(signal.SIGWINCH, old_winch)
         if not plain:
             out.write(LEAVE_ALT)
             out.flush()
     return drawn
 
 
-__all__ = ["DashboardModel", "RobotView", "ZenohFeed", "run_dashboard"]
+__all__ = ["DashboardModel", "RobotView", "ZenohFeed", "fit", "run_dashboard", "sparkline", "terminal_size"]
