@@ -1,0 +1,301 @@
+"""What every telemetry stream and command is, for people: the source of docs/telemetry.md.
+
+`STREAM_DOCS` says for each stream of `records.STREAMS` who publishes it, how often, and what
+it means; `FIELD_DOCS` gives each schema's fields with units and frames (a key covers the
+field it names and everything under it); `COMMAND_DOCS` the cmd/* keys with payloads and
+replies. `markdown()` renders docs/telemetry.md, and tests/test_telemetry_doc.py checks that
+every schema field is documented, that nothing documented is gone, and that the file is
+the rendering — so the document cannot drift from the schemas.
+
+    python -m patrolbot.telemetry.catalog > docs/telemetry.md
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+from .records import COMMAND_SCHEMA, ROOT, STREAMS
+from .schemas import _BODIES
+
+TIME = "log time of the record (host clock; in lockstep the run's virtual clock), {sec, nsec} since the epoch"
+DRIVER = "the driver: `patrolbot run` (its loop) and `patrolbot serve`"
+RUN = "`patrolbot run`, and `patrolbot serve` during a cmd/run"
+VIZ = "derived by `telemetry.viz.VizTracker` wherever the streams it reads are published"
+
+STREAM_DOCS: dict[str, dict[str, str]] = {
+    "state/pose": {"rate": "every SIP (10 Hz)", "by": DRIVER,
+                   "what": "the robot's pose in `odom` (the 3D panel draws it as an arrow)"},
+    "state/odom": {"rate": "every SIP (10 Hz)", "by": DRIVER,
+                   "what": "pose, measured velocities and the pose source (SIP odometry or encoder ticks)"},
+    "state/wheels": {"rate": "every SIP (10 Hz)", "by": DRIVER, "what": "wheel speeds, encoder ticks, stalls"},
+    "state/battery": {"rate": "every SIP (10 Hz)", "by": DRIVER, "what": "battery voltage and charge"},
+    "state/sip": {"rate": "every SIP (10 Hz)", "by": DRIVER,
+                  "what": "the decoded SIP and its raw bytes (FLAGS bit 0 = motors on, bit 5 = e-stop pressed)"},
+    "state/link": {"rate": "every SIP (10 Hz); serve: 1 Hz while no SIP arrives", "by": DRIVER,
+                   "what": "link state and health counters (serve adds its command counters)"},
+    "state/info": {"rate": "once at start and after a reconnect; also a Zenoh queryable (get it any time); "
+                           "re-sent to each Foxglove subscriber", "by": DRIVER,
+                   "what": "identity, CONFIG packet, parameter set, software versions (serve: its limits in "
+                           "params.service)"},
+    "state/tf": {"rate": "every SIP (10 Hz)", "by": DRIVER, "what": "the transform odom -> base_link"},
+    "control/reference": {"rate": "every control cycle (10 Hz)", "by": RUN,
+                          "what": "the reference the law used this cycle, in `odom`"},
+    "control/error": {"rate": "every control cycle (10 Hz)", "by": RUN,
+                      "what": "the tracking error in the robot frame (what Table II is computed from)"},
+    "control/surfaces": {"rate": "every control cycle (10 Hz)", "by": RUN, "what": "the sliding surfaces"},
+    "control/command": {"rate": "every control cycle (10 Hz)", "by": RUN,
+                        "what": "what the controller commanded"},
+    "control/timing": {"rate": "every control cycle (10 Hz)", "by": RUN, "what": "loop period and deadlines"},
+    "control/summary": {"rate": "once, at the end of a run", "by": RUN,
+                        "what": "the `patrolbot run --json` object (Table II metrics, outcome, timing, ...)"},
+    "control/trajectory": {"rate": "1 Hz (record time) during a run, and once at its end", "by": VIZ,
+                           "what": "what is tracked and how far along it the run is"},
+    "sim/truth": {"rate": "every SIP during a run on the emulator; `patrolbot sim` with a Zenoh flag or "
+                          "--foxglove: once per SIP period", "by": "`patrolbot run` on the emulator (in the "
+                  "loop's odom frame, aligned at the start); `patrolbot sim` (the emulator's world frame)",
+                  "what": "the emulator's ground truth"},
+    "log": {"rate": "on events", "by": "`patrolbot serve` (refusals, runs, link events)",
+            "what": "log lines (foxglove.Log)"},
+    "viz/reference_path": {"rate": "when a run starts, then 1 Hz (record time) during it", "by": VIZ,
+                           "what": "the whole reference, one pose per 5 cm, in `odom` (3D panel: a line)"},
+    "viz/actual_path": {"rate": "first state, then 1 Hz (record time)", "by": VIZ,
+                        "what": "the path driven (since the run started, for a run), one pose per 5 cm or "
+                                "10°, the latest 2000"},
+    "viz/truth_path": {"rate": "1 Hz (record time) while sim/truth arrives", "by": VIZ,
+                       "what": "the path of the ground truth, as viz/actual_path"},
+    "viz/reference_point": {"rate": "every control cycle (10 Hz)", "by": VIZ,
+                            "what": "the reference pose now, in `odom`"},
+    "viz/truth": {"rate": "with every sim/truth", "by": VIZ, "what": "the ground-truth pose, in `odom`"},
+    "viz/robot": {"rate": "first state, then 1 Hz (record time); re-sent to each Foxglove subscriber",
+                  "by": VIZ, "what": "the robot body to scale (0.59 x 0.48 x 0.38 m) locked to base_link, "
+                                     "with a heading arrow and its id"},
+}
+
+_STAMP = {"timestamp": TIME}
+_POSE = {"pose.position": "m, in `frame_id` (z = 0)",
+         "pose.orientation": "quaternion; a rotation about z by the heading (+ counter-clockwise)"}
+_POSES = {"poses[].position": "m, in `frame_id`", "poses[].orientation": "quaternion about z"}
+
+FIELD_DOCS: dict[str, dict[str, str]] = {
+    "foxglove.PoseInFrame": {**_STAMP, "frame_id": "`odom`", **_POSE},
+    "foxglove.FrameTransforms": {
+        "transforms[].timestamp": TIME, "transforms[].parent_frame_id": "`odom`",
+        "transforms[].child_frame_id": "`base_link`", "transforms[].translation": "m, the robot in odom",
+        "transforms[].rotation": "quaternion about z (the heading)"},
+    "foxglove.PosesInFrame": {**_STAMP, "frame_id": "`odom`", **_POSES},
+    "foxglove.SceneUpdate": {
+        "deletions": "always empty (entities are replaced by id)",
+        "entities[].timestamp": TIME, "entities[].frame_id": "`base_link`",
+        "entities[].id": "`body`", "entities[].lifetime": "0 = until replaced",
+        "entities[].frame_locked": "true: moves with base_link",
+        "entities[].metadata": "key `size_m`: the body size as text",
+        "entities[].arrows[]": "heading arrow above the body (m; colour channels 0..1)",
+        "entities[].cubes[]": "the body: size x 0.59, y 0.48, z 0.38 m, centred at z 0.19 m; colour 0..1",
+        "entities[].texts[]": "the robot id above the body",
+        "entities[].spheres[]": "empty", "entities[].cylinders[]": "empty", "entities[].lines[]": "empty",
+        "entities[].triangles[]": "empty", "entities[].models[]": "empty"},
+    "foxglove.Log": {**_STAMP, "level": "0 unknown, 1 debug, 2 info, 3 warning, 4 error, 5 fatal",
+                     "message": "the text", "name": "logger (e.g. patrolbot.serve)", "file": "source file or ''",
+                     "line": "source line or 0"},
+    "patrolbot.Odometry": {
+        **_STAMP, "frame_id": "`odom`", "body_frame_id": "`base_link`",
+        "pose": "x, y m in odom; theta rad (-pi, pi], + counter-clockwise",
+        "v": "m/s, measured forward speed", "omega": "rad/s, measured turn rate (+ ccw)",
+        "pose_source": "`sip` (firmware odometry) or `encoder` (integrated encoder ticks)",
+        "encoder_pose": "the encoder-tick pose (m, m, rad) or null without ENCODER packets"},
+    "patrolbot.Wheels": {**_STAMP, "left_vel": "m/s", "right_vel": "m/s",
+                         "left_ticks": "encoder count or null", "right_ticks": "encoder count or null",
+                         "left_stall": "stall bit", "right_stall": "stall bit"},
+    "patrolbot.Battery": {**_STAMP, "voltage": "V (the real voltage when the SIP carries it)",
+                          "state_of_charge": "% or null", "charge_state": "firmware charge state or null"},
+    "patrolbot.Sip": {**_STAMP, "ptype": "SIP type byte (0x32/0x33 moving/stopped)",
+                      "fields": "the decoded fields in wire units (spec 4), e.g. flags, stall_bumpers, uctime, "
+                                "sonar as [[index, range mm], ...]",
+                      "hex": "the raw packet body"},
+    "patrolbot.LinkHealth": {
+        **_STAMP, "state": "connecting | connected | lost | closed",
+        "counters": "numbers: sip_rate_hz (Hz), last_sip_age_s (s), sips, packets, checksum_errors, "
+                    "dropped_bytes, reconnects, refused_commands, clipped_commands, missed_states, baud; serve "
+                    "adds cmd_received, cmd_accepted, cmd_rejected, cmd_malformed, cmd_watchdog_stops"},
+    "patrolbot.RobotInfo": {**_STAMP, "robot_id": "the id in every key", "identity": "name, class, subclass, "
+                            "serial, lockstep, baud, ticks_mm", "config": "the CONFIG packet's fields or null",
+                            "params": "the robot parameter set (configs/robots/*.yaml); serve adds params.service "
+                                      "{cmd_timeout_s, max_vel_mm_s, max_rotvel_deg_s}",
+                            "versions": "software versions"},
+    "patrolbot.Reference": {**_STAMP, "t": "s, trajectory time", "x": "m, odom", "y": "m, odom",
+                            "theta": "rad, odom (unwrapped)", "v": "m/s, desired", "omega": "rad/s, desired"},
+    "patrolbot.TrackingError": {**_STAMP, "xe": "m, along the robot's heading (robot frame)",
+                                "ye": "m, to the robot's left (robot frame)", "theta_e": "rad, reference - robot"},
+    "patrolbot.SlidingSurfaces": {**_STAMP, "s1": "first sliding surface (law units)",
+                                  "s2": "second sliding surface (law units)"},
+    "patrolbot.ControlCommand": {**_STAMP, "v": "m/s, commanded", "omega": "rad/s, commanded",
+                                 "left_vel": "m/s, left wheel", "right_vel": "m/s, right wheel",
+                                 "a_v": "m/s², the law's acceleration", "a_omega": "rad/s², the law's"},
+    "patrolbot.LoopTiming": {**_STAMP, "period_s": "s, robot time since the last cycle",
+                             "late": "cycles late so far", "missed": "cycles missed so far",
+                             "sip_to_command_s": "s, SIP arrival to command sent (null: unknown)"},
+    "patrolbot.TrajectoryProgress": {
+        **_STAMP, "name": "trajectory name", "label": "its label", "controller": "the law",
+        "duration_s": "s, the reference's length in time", "settle_s": "s tracked after it ends",
+        "length_m": "m, path length", "t": "s, trajectory time now",
+        "percent": "% of duration_s (100 once it ends)", "reference_distance_m": "m along the reference at t",
+        "distance_m": "m driven since the run started", "state": "running | settling | finished"},
+    "patrolbot.SimTruth": {**_STAMP, "sim_time_s": "s, emulator clock", "x": "m", "y": "m",
+                           "theta": "rad (frame: see the stream)", "v": "m/s", "omega": "rad/s"},
+    "patrolbot.RunSummary": {
+        **_STAMP, "metrics": "Table II against the estimated pose: max/RMS xe, ye (m), max θe (deg), RMS θe "
+                             "(rad), convergence_s (s or null)",
+        "truth_metrics": "the same against ground truth (emulator), or null", "aborted": "true if it aborted",
+        "reason": "why it aborted, or null"},
+    "patrolbot.Command": {**_STAMP, "name": "command name", "payload": "the payload as received",
+                          "accepted": "executed or refused", "reason": "why refused, or null"},
+}
+
+COMMAND_DOCS: list[tuple[str, str, str]] = [
+    ("vel", '{"v": m/s, "w": rad/s}  (either may be left out: 0)',
+     "streamed; the robot stops when no cmd/vel came for --cmd-timeout (0.5 s); beyond the limits "
+     "(state/info params.service) it is refused, never clipped; refused during a trajectory run"),
+    ("stop", "{}", "VEL 0 + RVEL 0; ends a trajectory run"),
+    ("estop", "{}", "emergency stop (maximum deceleration); ends a trajectory run"),
+    ("enable", '{"enable": true|false}', "motor power; false also stops and ends a run"),
+    ("run", '{"trajectory": "fig5", "controller": "smc", "initial_error": [x m, y m, deg], "settle_s": 5}',
+     "a trajectory run on the service's robot (bundled names only; |x|, |y| <= 2 m, settle <= 30 s)"),
+    ("cancel", "{}", "ends a trajectory run (stopped safely)"),
+]
+
+
+def field_paths(schema: dict[str, Any], path: str = "") -> Iterator[str]:
+    """Leaf field paths of a JSON schema body: `a.b`, `list[].c` (nullable values: their type)."""
+    if "anyOf" in schema:
+        for alt in schema["anyOf"]:
+            if alt.get("type") != "null":
+                yield from field_paths(alt, path)
+        return
+    kind = schema.get("type")
+    if kind == "object" and "properties" in schema:
+        for key, sub in schema["properties"].items():
+            yield from field_paths(sub, f"{path}.{key}" if path else key)
+    elif kind == "array":
+        yield from field_paths(schema.get("items", {}), path + "[]")
+    else:
+        yield path
+
+
+def covers(doc_key: str, path: str) -> bool:
+    """A documented key covers the field it names and the fields under it."""
+    return path == doc_key or path.startswith(doc_key + ".") or path.startswith(doc_key + "[]")
+
+
+def _schemas_in_order() -> list[str]:
+    seen: list[str] = []
+    for name in [*STREAMS.values(), COMMAND_SCHEMA]:
+        if name not in seen:
+            seen.append(name)
+    return seen
+
+
+def markdown() -> str:
+    """docs/telemetry.md."""
+    out = [
+        "# Telemetry: keys, schemas, fields, rates, commands",
+        "",
+        "<!-- Generated from patrolbot/telemetry/catalog.py and schemas.py by "
+        "`python -m patrolbot.telemetry.catalog > docs/telemetry.md`; tests/test_telemetry_doc.py fails "
+        "when this file and the schemas disagree. Do not edit by hand. -->",
+        "",
+        f"Every record is published under `{ROOT}/<robot>/<stream>`: that string is the Zenoh key, the MCAP "
+        "topic and the Foxglove channel, and the payload is the same compact JSON (UTF-8) on all three. "
+        "`<robot>` is the CONFIG serial lower-cased (the emulator's robots are `emu0001`, `emu0002`, ...) "
+        "unless `--robot-id` is given; ids match `[a-z0-9_-]+`.",
+        "",
+        "Units are SI (m, rad, s, m/s, rad/s, V) unless a field says otherwise. Frames: `odom` is the "
+        "odometry frame (x forward and y left of the robot's pose when the odometry started; a run anchors "
+        "its reference in it), `base_link` is the robot (x forward, y left, z up), and the robot frame of "
+        "the tracking errors is base_link. Times `{sec, nsec}` are the record's log time.",
+        "",
+        "## How it is carried",
+        "",
+        "| carrier | schema | delivery |",
+        "|---|---|---|",
+        "| Zenoh | encoding `application/json;<schema name>` | a declared publisher per key, congestion control "
+        "DROP (replay: BLOCK); the caller only appends to a bounded in-process queue (1024, oldest dropped), "
+        "so Zenoh never slows the control loop; `state/info` is also a queryable; liveliness tokens "
+        f"`{ROOT}/<robot>/alive/<process>` (driver, run, replay, emulator) |",
+        "| MCAP (`--log`) | JSON message encoding, a `jsonschema` schema record named as below | every record, "
+        "zstd chunks of at most 64 KiB closed at least every second; commands received by serve as "
+        "`cmd/<name>` records (patrolbot.Command) for the audit trail |",
+        "| Foxglove live view (`--foxglove`) | channel encoding `json`, schema encoding `jsonschema`, the same "
+        "schema bytes as MCAP | sent only to subscribed clients, each with a queue of 1024 messages (oldest "
+        "dropped when full); static topics are re-sent on subscribe; read-only (no client publishing) |",
+        "",
+        "## Streams",
+        "",
+        "| key (after `patrolbot/<robot>/`) | schema | rate | published by | what |",
+        "|---|---|---|---|---|",
+    ]
+    for stream, schema_name in STREAMS.items():
+        d = STREAM_DOCS[stream]
+        out.append(f"| `{stream}` | `{schema_name}` | {d['rate']} | {d['by']} | {d['what']} |")
+    out += ["", "## Schemas and fields", "",
+            "A field named with `[]` is in every element of an array; a row naming an object covers the "
+            "fields under it.", ""]
+    for name in _schemas_in_order():
+        used = [s for s, n in STREAMS.items() if n == name] or ["cmd/<name> (MCAP audit only)"]
+        out += [f"### `{name}`", "", "streams: " + ", ".join(f"`{s}`" for s in used), "",
+                "| field | units, frame, meaning |", "|---|---|"]
+        for key, text in FIELD_DOCS[name].items():
+            out.append(f"| `{key}` | {text} |")
+        out.append("")
+    out += [
+        "## Commands (to `patrolbot serve`)",
+        "",
+        f"Key `{ROOT}/<robot>/cmd/<name>`, payload a JSON object (at most 4096 bytes). Send it with a put "
+        "(no answer), or with a get carrying the payload: the service replies on the same key with "
+        '`{"command": name, "ok": true, "reason": null, "kind": null}`, or replies with an error whose '
+        'payload is `{"command": name, "ok": false, "reason": "...", "kind": "malformed" | "rejected"}`. '
+        "Every command is validated completely before anything reaches the robot; refusals are counted in "
+        "`state/link` (cmd_rejected, cmd_malformed) and explained on `log`. With the `secured` Zenoh profile "
+        "only the `operator` user may put or get `cmd/**`.",
+        "",
+        "| command | payload | what it does |",
+        "|---|---|---|",
+    ]
+    for name, payload, what in COMMAND_DOCS:
+        out.append(f"| `cmd/{name}` | `{payload}` | {what} |")
+    out += ["", "Examples of a program using all this: `examples/` (README, \"A program that uses the "
+            "telemetry\").", ""]
+    return "\n".join(out)
+
+
+def check() -> list[str]:
+    """Problems between the schemas and the documentation (empty: they agree)."""
+    problems = []
+    for stream in STREAMS:
+        if stream not in STREAM_DOCS:
+            problems.append(f"stream {stream} is not documented")
+    for stream in STREAM_DOCS:
+        if stream not in STREAMS:
+            problems.append(f"documented stream {stream} does not exist")
+    for name in _schemas_in_order():
+        docs = FIELD_DOCS.get(name)
+        if docs is None:
+            problems.append(f"schema {name} is not documented")
+            continue
+        paths = list(field_paths(_BODIES[name]))
+        for p in paths:
+            if not any(covers(k, p) for k in docs):
+                problems.append(f"{name}: field {p} is not documented")
+        for k in docs:
+            if not any(covers(k, p) for p in paths):
+                problems.append(f"{name}: documented field {k} is not in the schema")
+    for name in FIELD_DOCS:
+        if name not in _schemas_in_order():
+            problems.append(f"documented schema {name} is not used")
+    return problems
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    sys.stdout.write(markdown())
