@@ -95,3 +95,11 @@ def test_bad_options_are_one_line_errors(capsys):
     assert main(["bench", "fleet", "--sizes", "100"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(e.startswith("patrolbot bench: error: ") for e in err)
+
+
+def test_foxglove(capsys):
+    pytest.importorskip("foxglove")
+    r = _bench(capsys, "foxglove", "--quick", "--json")
+    for key in ("write_no_client_us", "write_reading_client_us", "write_stuck_client_us", "viz_per_cycle_us"):
+        assert 0 < r[key] < 5000, (key, r[key])
+    assert r["lockstep_cycles"] > 300 and r["lockstep_view_stuck_us_per_cycle"] > 0
