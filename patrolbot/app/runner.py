@@ -12,6 +12,7 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from controller.gains import LAW_GAINS, Gains, gains_as_dict
 from controller.laws import LAW_NAMES, Law, make_law
@@ -65,6 +66,7 @@ def run_tracking(
     on_cycle: Callable[[int, RobotState, ControlOutput], None] | None = None,
     on_connected: Callable[[Robot], None] | None = None,
     attachments: list[str | os.PathLike[str]] | None = None,
+    viz: Any = True,
 ) -> RunResult:
     """Track `trajectory` with `controller` on `robot`; returns the RunResult (`.as_dict()` = run --json).
 
@@ -89,6 +91,8 @@ def run_tracking(
         auto_reconnect) and resume if fresh state comes within resume_s (result: resumes, outage_s,
         degraded).
     on_cycle(k, state, out): called each cycle after the command; on_connected(robot) once.
+    viz: True = the 3D scene records (telemetry.viz) go into the telemetry with the rest; False =
+        none; a VizTracker = tell that one (already on the caller's bus) about this run.
     Raises ConfigError/UsageError/UnavailableError/IOFailure before the run starts; once it has
     started, every failure ends as `aborted=True` with a `reason` (robot stopped and disabled).
     """
@@ -173,7 +177,12 @@ def run_tracking(
         if sink_list:
             bus = TelemetryBus(info.robot_id, sink_list)
         loop = TrackingLoop(rob, law, ref, cfg, bus, on_cycle=on_cycle, controller_name=controller)
+        tracker = _viz_tracker(bus, viz)
+        if tracker is not None:
+            tracker.begin_run(lambda: loop.reference, controller, settle_s)
         result = loop.run()
+        if tracker is not None:
+            tracker.end_run()
         result.wall_s = time.monotonic() - t_start
         if logger is not None:
             result.log = str(logger.path)
@@ -189,6 +198,17 @@ def run_tracking(
             bus.close()
         elif logger is not None:
             logger.close()
+
+
+def _viz_tracker(bus: TelemetryBus | None, viz: Any) -> Any:
+    """The VizTracker that draws this run's scene (None without telemetry or with viz=False)."""
+    if bus is None or viz is False or viz is None:
+        return None
+    if viz is True:
+        from ..telemetry.viz import attach_viz
+
+        return attach_viz(bus)
+    return viz
 
 
 def _write_metadata(logger: McapLogger, rob: Robot, params: RobotParams, ref: Reference,

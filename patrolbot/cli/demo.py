@@ -193,7 +193,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _plots(out: Path, results: list[tuple[DemoRun, dict[str, Any]]]) -> dict[str, list[str]]:
-    """Plots of each log via patrolbot.telemetry.report (Figs. 7-9 and the surfaces)."""
+    """Plots of each log via patrolbot.app.report (Figs. 7-9 and the surfaces)."""
     try:
         from ..app.report import make_report
     except ImportError:  # the report part is optional here

@@ -55,8 +55,10 @@ def prepare_run(cmd: Run, limits_mm: tuple[float, float], params: RobotParams) -
 
 
 def run_trajectory(robot: Robot, bus: TelemetryBus | None, cmd: Run, reference: Reference,
-                   cancel: threading.Event) -> dict[str, Any]:
-    """Track `reference` on `robot` until it ends or `cancel` is set; the result dict (run --json shape)."""
+                   cancel: threading.Event, viz: Any = None) -> dict[str, Any]:
+    """Track `reference` on `robot` until it ends or `cancel` is set; the result dict (run --json shape).
+
+    `viz` is the service's VizTracker (on `bus`): it draws the run's reference path and progress."""
     from ..app.runner import run_tracking
 
     def on_cycle(k: int, state: RobotState, out: ControlOutput) -> None:  # noqa: ARG001
@@ -67,5 +69,6 @@ def run_trajectory(robot: Robot, bus: TelemetryBus | None, cmd: Run, reference: 
     result = run_tracking(robot, reference, controller=cmd.controller,
                           initial_error=(ex, ey, math.radians(deg)), settle_s=cmd.settle_s,
                           sinks=lambda rid: [_Forward(bus)] if bus is not None else [],
-                          on_cycle=on_cycle, link_timeout_s=robot.link_timeout_s)
+                          on_cycle=on_cycle, link_timeout_s=robot.link_timeout_s,
+                          viz=viz if viz is not None else False)
     return result.as_dict()
