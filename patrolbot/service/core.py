@@ -12,7 +12,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -101,10 +101,13 @@ class RobotService:
 
     def __init__(self, open_robot: Callable[[], Any], options: ServiceOptions | None = None, *,
                  zenoh_session: Callable[[], Any] | None = None, log_path: str | None = None,
-                 robot_id: str | None = None, notifier: Any = None, trajectory_runs: bool = True) -> None:
+                 robot_id: str | None = None, notifier: Any = None, trajectory_runs: bool = True,
+                 extensions: Sequence[Callable[[RobotService], Any]] = ()) -> None:
         """`open_robot()` returns a connected Robot (UnavailableError if it cannot);
         `zenoh_session()` opens the session (or returns None: no Zenoh); `trajectory_runs=False`
-        refuses cmd/run."""
+        refuses cmd/run. Each of `extensions` is called as `ext(service)` once the session and
+        the bus exist (before the first record), may add sinks to `service.bus`, and returns
+        None or an object whose `close()` runs first at shutdown (e.g. the ROS 2 node)."""
         self.options = options or ServiceOptions()
         self._open_robot = open_robot
         self._open_zenoh = zenoh_session
@@ -123,6 +126,8 @@ class RobotService:
         self._stop = threading.Event()
         self._lock = threading.RLock()  # commands vs watchdog vs run hand-over
         self._entities: list[Any] = []
+        self._extension_factories = list(extensions)
+        self.extensions: list[Any] = []
         self._last_vel_t: float | None = None
         self._vel_moving = False
         self._run_req: tuple[Run, Any] | None = None  # the command and its loaded Reference
@@ -193,6 +198,11 @@ class RobotService:
             except Exception:
                 pass
         self._entities.clear()
+        for ext in self.extensions:
+            try:
+                ext.close()
+            except Exception as exc:
+                log.warning("closing %s: %s", type(ext).__name__, exc)
         if self._watchdog is not None:
             self._watchdog.join(1.0)
         robot, self.robot = self.robot, None
@@ -235,6 +245,10 @@ class RobotService:
 
             self.mcap = McapLogger(self.log_path, metadata=self._metadata())
             self.bus.add_sink(self.mcap)
+        for factory in self._extension_factories:
+            ext = factory(self)
+            if ext is not None:
+                self.extensions.append(ext)
         self._publish_info()
 
     def _metadata(self) -> dict[str, dict[str, Any]]:
@@ -387,18 +401,29 @@ class RobotService:
                 cmd = parse_command(name, payload, Limits(vel / 1000.0, math.radians(rot)))
                 self._execute(cmd)
             except CommandRejected as r:
-                if r.kind == "malformed":
-                    self.counters.malformed += 1
-                else:
-                    self.counters.rejected += 1
-                self._log("WARNING", f"command refused ({r.kind}): {r.reason}", key=f"{name}:{r.kind}")
-                self._audit(name, payload, False, r.reason)
-                return Ack(name, False, r.reason, r.kind)
+                return self._refused(name, r.kind, r.reason, payload)
             self.counters.accepted += 1
             if not isinstance(cmd, Vel):  # streamed velocities would flood the audit trail otherwise
                 self._log("INFO", f"cmd/{name} executed", key=f"ok:{name}")
             self._audit(name, payload, True, None)
             return Ack(name, True)
+
+    def reject(self, name: str, kind: str, reason: str, payload: bytes = b"") -> Ack:
+        """Count, log and audit a `name` command refused before it could be parsed (e.g. a ROS 2
+        sample that is not valid CDR); `kind` is "malformed" or "rejected"."""
+        with self._lock:
+            self.counters.received += 1
+            self.counters.by_command[name] = self.counters.by_command.get(name, 0) + 1
+            return self._refused(name, kind, reason, payload)
+
+    def _refused(self, name: str, kind: str, reason: str, payload: bytes) -> Ack:
+        if kind == "malformed":
+            self.counters.malformed += 1
+        else:
+            self.counters.rejected += 1
+        self._log("WARNING", f"command refused ({kind}): {reason}", key=f"{name}:{kind}")
+        self._audit(name, payload, False, reason)
+        return Ack(name, False, reason, kind)
 
     def _execute(self, cmd: Command) -> None:
         robot = self.robot
