@@ -221,9 +221,11 @@ class Ros2Service:
             raise self.error
 
 
-def ros_session(ep: str, **extra: Any) -> zenoh.Session:
-    """A session shaped like an rmw_zenoh one: peer, loopback, no multicast."""
-    return zenoh.open(loopback_conf(connect=[ep], mode="peer", extra=extra or None))
+def ros_session(ep: str | None = None, *, listen: str | None = None, **extra: Any) -> zenoh.Session:
+    """A session shaped like an rmw_zenoh one: peer, loopback, no multicast; connecting to `ep`
+    or listening on `listen` (standing in for the rmw_zenohd router the driver connects to)."""
+    return zenoh.open(loopback_conf(connect=[ep] if ep else None, listen=[listen] if listen else None,
+                                    mode="peer", extra=extra or None))
 
 
 __all__ = ["TS", "Emulator", "Entity", "Ros2Service", "Sample", "Topic", "TwistPublisher", "graph",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 from ..errors import UsageError
 
@@ -25,6 +26,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--prefix", help="replace the key root 'patrolbot', e.g. replay -> replay/<robot>/...")
     p.add_argument("--robot-id", help="replace the robot id in every key")
     add_zenoh_arguments(p)
+    from ._ros2 import add_ros2_arguments
+
+    add_ros2_arguments(p, what="the log's driver and run topics (as `serve --ros2` would)")
     p.set_defaults(func=run)
 
 
@@ -38,17 +42,37 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--rate {args.rate}: must be >= 0 (0 = as fast as possible)")
     if args.prefix is not None:
         check_prefix(args.prefix)
+    from . import _ros2
+
+    _ros2.check_zenoh(args)
+    _ros2.refuse_ros2_log(args.file)
     robot = args.robot_id or robot_of_log(args.file) or "unknown"
     conf = zenoh_from_args(args)
+    if conf is not None and _ros2.wanted(args):
+        _ros2.options(args)  # bad flags or a missing extra fail before anything is opened
+        _ros2.enable_timestamping(conf)
     # replay exists to publish: failing to open Zenoh is an error, and it must not drop messages
     sink = None if conf is None else ZenohSink(conf, robot, "replay", required=True, block=True,
                                                root=args.prefix or ROOT)
+    node = None
     try:
-        stats = replay_log(args.file, sink.write if sink else (lambda r: None), rate=args.rate,
+        node = None if sink is None else _ros2.replay_node(args, sink.session, robot, args.file)
+
+        def publish(record: Any) -> None:
+            if sink is not None:
+                sink.write(record)
+            if node is not None:
+                node.write(record)
+
+        stats = replay_log(args.file, publish, rate=args.rate,
                            loop=args.loop, prefix=args.prefix, robot_id=args.robot_id, progress=sys.stderr)
         if sink:
             sink.flush(5.0)
+        if node is not None:
+            node.flush(5.0)
     finally:
+        if node is not None:
+            node.close()
         if sink:
             sink.close()
     print(summary_line(stats), file=sys.stderr)

@@ -82,6 +82,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from ..telemetry.zenoh_config import add_zenoh_arguments
 
     add_zenoh_arguments(p)
+    from ._ros2 import add_ros2_arguments
+
+    add_ros2_arguments(p, log_format=True, what="the run (odom, /tf, reference_path, tracking_error, ...)")
     p.set_defaults(func=run)
 
 
@@ -129,13 +132,16 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.resume) and args.resume >= 0):
         raise UsageError(f"--resume must be >= 0 seconds, got {args.resume}")
     ie = parse_initial_error(args.initial_error)
+    from ._ros2 import run_setup
+
+    sinks, log_path = run_setup(args)
     if args.realtime and not (args.robot.startswith("sim://") or args.scenario):
         pass  # real robots always run in real time; the flag is harmless there
     result = run_tracking(
         args.robot, args.trajectory, controller=args.controller, gains=args.gains, initial_error=ie,
         pose_source=args.pose_source, command=args.command_mode, settle_s=args.settle,
         realtime=True if args.realtime else None, scenario=args.scenario,
-        sim_overrides=args.sim_set or None, log_path=args.log, sinks=zenoh_sinks(args),
+        sim_overrides=args.sim_set or None, log_path=log_path, sinks=sinks,
         robot_params=args.robot_params, robot_id=args.robot_id, baud=args.baud,
         connect_timeout_s=args.timeout, link_timeout_s=args.link_timeout, stale_s=args.stale,
         resume_s=args.resume,

@@ -27,6 +27,7 @@ examples:
   patrolbot serve /dev/serial/by-id/usb-FTDI_...-port0 --zenoh-config lan --log /var/lib/patrolbot/serve.mcap
   patrolbot serve tcp://127.0.0.1:8101 --max-vel 500 --max-rotvel 60
   patrolbot serve sim://   (the bundled emulator, in real time)
+  patrolbot serve sim:// --ros2   (also a ROS 2 node /<robot>/patrolbot: odom, /tf, cmd_vel; docs/ros2.md)
 """
 
 
@@ -56,6 +57,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--reconnect-max", type=float, default=5.0, metavar="S",
                    help="longest wait between reconnection attempts (default 5)")
     add_zenoh_arguments(p)
+    from ._ros2 import add_ros2_arguments
+
+    add_ros2_arguments(p, cmd_vel=True, log_format=True)
     p.set_defaults(func=run)
 
 
@@ -83,11 +87,14 @@ def _options(args: argparse.Namespace):
 def _zenoh_opener(args: argparse.Namespace):
     """Check the Zenoh config now (exit 78 before touching the robot); open it once connected."""
     from ..telemetry.zenoh_config import zenoh_explicit, zenoh_from_args
+    from . import _ros2
 
     conf = zenoh_from_args(args)
     if conf is None:
         return None
-    explicit = zenoh_explicit(args)
+    explicit = zenoh_explicit(args) or _ros2.wanted(args)  # --ros2 without a session is an error
+    if _ros2.wanted(args):
+        _ros2.enable_timestamping(conf)
 
     def open_it() -> Any:
         from ..telemetry.zenoh_sink import open_session
@@ -116,8 +123,10 @@ def _log_path(arg: str | None) -> str | None:
 def run(args: argparse.Namespace) -> int:
     from ..sdnotify import Notifier
     from ..service import RobotService
+    from ._ros2 import serve_setup
 
     options = _options(args)
+    extensions, log_path = serve_setup(args, _log_path(args.log))
     opener = _zenoh_opener(args)
     if args.robot_id is not None:
         from ..telemetry.records import check_robot_id
@@ -133,8 +142,8 @@ def run(args: argparse.Namespace) -> int:
                                     reconnect_initial_s=options.reconnect_initial_s,
                                     reconnect_max_s=options.reconnect_max_s)
 
-    service = RobotService(open_robot, options, zenoh_session=opener, log_path=_log_path(args.log),
-                           robot_id=args.robot_id, notifier=Notifier())
+    service = RobotService(open_robot, options, zenoh_session=opener, log_path=log_path,
+                           robot_id=args.robot_id, notifier=Notifier(), extensions=extensions)
 
     # First SIGINT/SIGTERM: a clean stop (the loop ends within a quarter second, then stop,
     # ENABLE 0, CLOSE, MCAP finished). A second one interrupts whatever is still waiting.

@@ -50,6 +50,9 @@ def register(subparsers) -> None:
     # Ground truth on patrolbot/<robot>/sim/truth: off unless a Zenoh flag (or $ZENOH_CONFIG) asks
     # for it, so a plain emulator for ARIA clients opens no Zenoh session at all.
     add_zenoh_arguments(p)
+    from ._ros2 import add_ros2_arguments
+
+    add_ros2_arguments(p, what="each robot's ground truth (<ns>/ground_truth, nav_msgs/Odometry)")
     p.epilog = ("ground truth: with --zenoh-config FILE|default|lan|secured, --zenoh-connect or "
                 "--zenoh-listen (or $ZENOH_CONFIG), each robot's true pose and speed is published on "
                 "patrolbot/<robot>/sim/truth once per SIP period; off by default and with --no-zenoh.")
@@ -99,7 +102,10 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     except ValueError:  # not the main thread (tests calling main() from a thread)
         pass
-    truth = _truth_session(args)  # before binding: a bad Zenoh config fails fast (78/69)
+    from . import _ros2
+
+    ros2 = _ros2.sim_options(args)  # before binding: bad ROS 2 flags fail fast (2/69/78)
+    truth = _truth_session(args, ros2 is not None)  # before binding: a bad Zenoh config fails fast (78/69)
     publisher = None
     try:
         server.start()
@@ -111,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
         if truth is not None:
             from ..service.sim_truth import TruthPublisher
 
-            publisher = TruthPublisher(server, truth).start()
+            nodes = None if ros2 is None else (lambda rid: [_ros2.sim_node(ros2, truth, rid, args.robots)])
+            publisher = TruthPublisher(server, truth, extra_sinks=nodes).start()
         for ep in server.endpoints:
             print(ready_line(ep, args.json), flush=True)
         # The dispatcher turns SIGTERM into Terminated (a KeyboardInterrupt) in this thread.
@@ -131,13 +138,17 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _truth_session(args: argparse.Namespace):
-    """The Zenoh session for sim/truth, or None (no Zenoh flag, or --no-zenoh)."""
+def _truth_session(args: argparse.Namespace, ros2: bool = False):
+    """The Zenoh session for sim/truth, or None (no Zenoh flag and no --ros2, or --no-zenoh)."""
     from ..telemetry.zenoh_config import zenoh_explicit, zenoh_from_args
 
-    if getattr(args, "no_zenoh", False) or not zenoh_explicit(args):
+    if getattr(args, "no_zenoh", False) or not (zenoh_explicit(args) or ros2):
         return None
     conf = zenoh_from_args(args)
+    if ros2:
+        from ._ros2 import enable_timestamping
+
+        enable_timestamping(conf)
     from ..telemetry.zenoh_sink import open_session
 
     return open_session(conf)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 from ..telemetry import records as rec
@@ -21,13 +22,16 @@ log = logging.getLogger("patrolbot.sim")
 class TruthPublisher:
     """Publishes sim/truth for every robot of a started `EmulatorServer` on `session`."""
 
-    def __init__(self, server: Any, session: Any) -> None:
+    def __init__(self, server: Any, session: Any,
+                 extra_sinks: Callable[[str], list[Any]] | None = None) -> None:
+        """`extra_sinks(robot_id)` adds sinks per robot (e.g. its ROS 2 node); closed here too."""
         from ..telemetry.zenoh_sink import ZenohSink
 
         self.server = server
         self.session = session
         self.emulators = [server.robot(i) for i in range(server.robots)]
         self.sinks = [ZenohSink(None, emu.robot_id, "emulator", session=session) for emu in self.emulators]
+        self.extra = [list(extra_sinks(emu.robot_id)) if extra_sinks else [] for emu in self.emulators]
         self.published = 0
         cycle = self.emulators[0].sip_cycle_s if self.emulators else 0.1
         # the SIP period in wall time (scaled clocks run faster); lockstep samples at the nominal one
@@ -53,7 +57,10 @@ class TruthPublisher:
                 continue
             self._last_vt[i] = vt
             t = time.time_ns()
-            sink.write(rec.make_record(emu.robot_id, "sim/truth", rec.sim_truth(t, vt, x, y, th, v, w), t))
+            record = rec.make_record(emu.robot_id, "sim/truth", rec.sim_truth(t, vt, x, y, th, v, w), t)
+            sink.write(record)
+            for extra in self.extra[i]:
+                extra.write(record)
             n += 1
         self.published += n
         return n
@@ -75,5 +82,5 @@ class TruthPublisher:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(2.0)
-        for sink in self.sinks:
+        for sink in [s for extra in self.extra for s in extra] + self.sinks:
             sink.close()
