@@ -74,3 +74,16 @@ def test_bad_values_are_config_errors_naming_the_key(data, message):
     with pytest.raises(ConfigError) as exc:
         build_ros2_options(data, "serve.yaml: ros2")
     assert str(exc.value).startswith("serve.yaml: ros2") and message in str(exc.value)
+
+
+def test_the_ros2_zenoh_profile_has_the_rmw_zenoh_session_shape():
+    import json
+
+    from patrolbot.telemetry.zenoh_config import zenoh_config
+
+    c = zenoh_config("ros2")
+    get = lambda k: json.loads(c.get_json(k))  # noqa: E731
+    assert get("mode") == "peer" and get("connect/endpoints") == ["tcp/localhost:7447"]
+    assert get("listen/endpoints") == ["tcp/localhost:0"]  # 7447 belongs to rmw_zenohd
+    assert get("scouting/multicast/enabled") is False and get("scouting/gossip/enabled") is True
+    assert get("timestamping/enabled") is True

@@ -35,11 +35,12 @@ def stop(proc: subprocess.Popen) -> tuple[int, str]:
     return rc, proc.stderr.read().decode()
 
 
-def test_serve_sim_ros2_is_visible_and_drivable():
+def test_serve_sim_ros2_is_visible_and_drivable(tmp_path):
     """The issue's "done when": `patrolbot serve sim:// --ros2`, through the wire formats only."""
     ep = endpoint(free_port())
     ros = ros_session(listen=ep)  # standing in for rmw_zenohd: the service connects to it
-    proc = spawn("serve", "sim://", "--ros2", "--zenoh-connect", ep, "--zenoh-listen", "tcp/127.0.0.1:0")
+    proc = spawn("serve", "sim://", "--ros2", "--zenoh-connect", ep, "--zenoh-listen", "tcp/127.0.0.1:0",
+                 "--log", str(tmp_path / "serve.mcap"), "--log-format", "both")
     try:
         ents = graph(ros, timeout=20.0, want=10)
         assert {(e.namespace, e.node) for e in ents if e.kind == "NN"} == {("/emu0001", "patrolbot")}
@@ -48,9 +49,11 @@ def test_serve_sim_ros2_is_visible_and_drivable():
         assert wait_until(lambda: len(odom) >= 5, 10.0), "no odom from serve"
         teleop = TwistPublisher(ros, "/emu0001/cmd_vel")
         t_end = time.monotonic() + 2.5
+        teleop_sent = []
         while time.monotonic() < t_end:
             teleop.send(0.4, 0.0)
             t_last = time.time_ns()
+            teleop_sent.append(t_last)
             time.sleep(0.1)
         speeds = [(s.msg.header.stamp.sec * 10**9 + s.msg.header.stamp.nanosec, s.msg.twist.twist.linear.x)
                   for s in odom.all()]
@@ -66,6 +69,16 @@ def test_serve_sim_ros2_is_visible_and_drivable():
         teleop.close()
         rc, err = stop(proc)
         assert rc == 0, err
+        # both logs finished: the JSON one (with the cmd/vel audit) and the ROS 2 one
+        from patrolbot.telemetry.mcap_log import iter_log
+
+        audit = [m for m in iter_log(tmp_path / "serve.mcap") if m.topic == "patrolbot/emu0001/cmd/vel"]
+        assert len(audit) == len(teleop_sent) and all(b'"accepted":true' in m.data for m in audit)
+        from rosbags.rosbag2 import Reader
+
+        with Reader(tmp_path / "serve.ros2.mcap") as r:
+            counts = {c.topic: c.msgcount for c in r.connections}
+        assert counts["/emu0001/odom"] >= len(odom) - 2 and counts["/tf_static"] == 1
         gone = lambda: not [e for e in graph(ros, timeout=1.0, want=0) if e.namespace == "/emu0001"]  # noqa: E731
         assert wait_until(gone, 5.0), "the node's tokens outlived the process"
     finally:

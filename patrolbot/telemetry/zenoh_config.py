@@ -16,7 +16,7 @@ from ..errors import ConfigError
 from ..paths import configs_dir
 
 ENV_VAR = "ZENOH_CONFIG"
-PROFILES = ("default", "lan", "secured")
+PROFILES = ("default", "lan", "secured", "ros2")
 
 
 _SOURCE_LOC = re.compile(r"\s+at\s+\S+\.rs:\d+\.?")
@@ -92,7 +92,8 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("zenoh", "live telemetry over Zenoh (default: loopback only, "
                                   "configs/zenoh/default.yaml; $ZENOH_CONFIG is honoured)")
     g.add_argument("--zenoh-config", metavar="FILE",
-                   help="zenoh config file (JSON5 or YAML), or a bundled profile: default, lan, secured")
+                   help="zenoh config file (JSON5 or YAML), or a bundled profile: default, lan, secured, "
+                        "ros2 (beside an rmw_zenohd router)")
     g.add_argument("--zenoh-connect", metavar="ENDPOINT", action="append", default=[],
                    help="endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable)")
     g.add_argument("--zenoh-listen", metavar="ENDPOINT", action="append", default=[],
