@@ -83,6 +83,22 @@ def test_fleet(capsys):
     assert r["max_robots_no_miss"] in (0, 1, 2)
 
 
+def test_ros2(capsys):
+    r = _bench(capsys, "ros2", "--quick", "--json", "--duration", "2")
+    c = r["convert"]
+    assert c["convert_us_per_cycle"] > 0 and c["cycles"] > 300
+    assert 6 <= c["ros2_msgs_per_cycle"] <= 7 and 12 <= c["records_per_cycle"] <= 14  # odom, tf x2, ...
+    assert c["ros2_bytes_per_cycle"] > 1000
+    conds = r["conditions"]
+    assert set(conds) == {"zenoh", "zenoh+ros2"} and r["ros2_worker_ms_per_cycle"] > 0
+    assert conds["zenoh+ros2"]["ros2_published"] > 5 * conds["zenoh+ros2"]["cycles"]
+    assert conds["zenoh+ros2"]["ros2_dropped"] == 0
+    # the hub subscribes to 0/** as well: it receives the ROS 2 samples on top of the JSON ones
+    assert conds["zenoh+ros2"]["hub_samples_per_cycle"] > conds["zenoh"]["hub_samples_per_cycle"] + 5
+    assert r["added_cpu_ms_mean"] == pytest.approx(
+        conds["zenoh+ros2"]["cpu_ms_mean"] - conds["zenoh"]["cpu_ms_mean"], abs=2e-3)
+
+
 def test_tables_without_json(capsys):
     assert main(["bench", "codec", "--quick"]) == 0
     out = capsys.readouterr().out

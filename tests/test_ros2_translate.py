@@ -111,20 +111,21 @@ def test_diagnostics_levels_and_rate():
 def test_reference_path_tracking_error_and_reference_frame():
     tr = translator(path_period_s=1.0)
     outs = []
-    for k in range(30):  # 2.5 s along x at 0.2 m/s, then 0.5 s at rest (kept once)
+    for k in range(30):  # 2.5 s along x at 0.6 m/s, then 0.5 s at rest (kept once)
         t = T0 + k * 100_000_000
-        x = min(k, 24) * 0.02
+        x = min(k, 24) * 0.06
         outs.append(tr.feed(record("control/reference", rec.reference(t, k * 0.1, x, 0.0, 0.0, 0.2, 0.0), t)))
     first = one(outs[0], "reference_path")
     assert first.header.frame_id == "odom" and len(first.poses) == 1
     paths = [one(o, "reference_path") for o in outs if any(e == "reference_path" for e, _ in o)]
     assert len(paths) == 3  # t = 0, 1, 2 s
-    assert len(paths[-1].poses) == 21 and paths[-1].poses[-1].pose.position.x == pytest.approx(0.4)
+    assert len(paths[-1].poses) == 21 and paths[-1].poses[-1].pose.position.x == pytest.approx(1.2)
     tf = one(outs[3], "tf").transforms[0]
     assert (tf.header.frame_id, tf.child_frame_id) == ("odom", "reference")
     end = one(tr.feed(record("control/summary", rec.run_summary(T0 + 3_000_000_000, {}))), "reference_path")
-    assert len(end.poses) == 25 and end.poses[0].header.frame_id == "odom"
-    assert end.poses[-1].pose.position.x == pytest.approx(0.48)
+    assert len(end.poses) == 26 and end.poses[0].header.frame_id == "odom"  # 25 kept + the latest
+    assert end.poses[-1].pose.position.x == pytest.approx(1.44)
+    assert end.poses[-1].header.stamp.nanosec == 900_000_000  # t = 2.9 s, not kept (at rest)
     # a new run (trajectory time starts again) starts a new path
     again = one(tr.feed(record("control/reference", rec.reference(T0, 0.0, 5.0, 5.0, 0.0, 0.0, 0.0))),
                 "reference_path")

@@ -134,12 +134,13 @@ class Hub:
     It stands for the dashboard/recorder a deployment would have; the benchmarks connect to it.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, keys: tuple[str, ...] = ()) -> None:
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.keys = keys  # what the hub subscribes to (default patrolbot/**)
         self.proc: subprocess.Popen | None = None
 
     def __enter__(self) -> Hub:
-        self.proc = subprocess.Popen([*_python(), "-m", "patrolbot.bench.hub", self.endpoint],
+        self.proc = subprocess.Popen([*_python(), "-m", "patrolbot.bench.hub", self.endpoint, *self.keys],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.DEVNULL, text=True)
         if self._ask("ready") is None:
@@ -277,12 +278,13 @@ def long_circle(duration_s: float, settle_s: float = 1.0) -> Any:
 def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: float = 1.0,
               session: Any = None, mcap_path: str | None = None, controller: str = "smc",
               stale_s: float = 0.3, on_connected: Any = None, params: Any = None,
-              before_connect: Any = None) -> CycleLog:
+              before_connect: Any = None, extra_sinks: Any = None) -> CycleLog:
     """One tracking run on `url` recording per-cycle times; telemetry on when session/mcap_path given.
 
     on_connected(robot) runs after all set-up, just before the loop (fleet: a start barrier);
     before_connect() just before the handshake. params: RobotParams given to the driver and the law
-    (None: chosen from the robot's subclass, as `patrolbot run` does).
+    (None: chosen from the robot's subclass, as `patrolbot run` does). extra_sinks(robot_id) adds
+    sinks (placed before the Zenoh sink, so they close before it).
     """
     from controller.runner import run_tracking
     from patrolbot.robot import Robot
@@ -310,11 +312,14 @@ def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: flo
         log.thread_cpu.append(time.thread_time())
 
     sinks = None
-    if session is not None:
+    if session is not None or extra_sinks is not None:
         from patrolbot.telemetry.zenoh_sink import ZenohSink
 
         def sinks(robot_id: str) -> list[Any]:
-            return [ZenohSink(None, robot_id, "bench", session=session)]
+            out = list(extra_sinks(robot_id)) if extra_sinks is not None else []
+            if session is not None:
+                out.append(ZenohSink(None, robot_id, "bench", session=session))
+            return out
 
     try:
         log.result = run_tracking(rob, reference, controller=controller, settle_s=settle_s,

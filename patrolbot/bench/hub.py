@@ -1,7 +1,8 @@
-"""`python -m patrolbot.bench.hub ENDPOINT`: a Zenoh peer listening on ENDPOINT, counting samples.
+"""`python -m patrolbot.bench.hub ENDPOINT [KEY ...]`: a Zenoh peer listening on ENDPOINT, counting samples.
 
-Line protocol on stdin: `ready` or `count` -> prints the number of `patrolbot/**` samples so far;
-end of stdin -> exit. Used by the benchmarks as the other end of the telemetry.
+Line protocol on stdin: `ready` or `count` -> prints the number of samples so far on the KEYs
+(default `patrolbot/**`); end of stdin -> exit. Used by the benchmarks as the other end of the
+telemetry (`bench ros2` adds the ROS 2 data keys, `0/**`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ def main(argv: list[str]) -> int:
         with lock:
             count[0] += 1
 
-    sub = session.declare_subscriber("patrolbot/**", on_sample)
+    subs = [session.declare_subscriber(key, on_sample) for key in (argv[1:] or ["patrolbot/**"])]
     try:
         for line in sys.stdin:
             if line.strip() in ("ready", "count"):
@@ -30,7 +31,8 @@ def main(argv: list[str]) -> int:
                     n = count[0]
                 print(n, flush=True)
     finally:
-        sub.undeclare()
+        for sub in subs:
+            sub.undeclare()
         session.close()
     return 0
 

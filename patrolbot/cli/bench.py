@@ -27,6 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                "  loop      real-time period jitter, missed deadlines, SIP->command; idle vs loaded\n"
                "  tracking  controller-notes section 5 suite beside the paper's Table II\n"
                "  fleet     N robots + N controllers on one Zenoh network: max_robots_no_miss\n"
+               "  ros2      what --ros2 adds per cycle (conversion, CDR, puts), side by side with it off\n"
                "examples:\n  patrolbot bench lockstep\n  patrolbot bench loop --duration 30 --json\n"
                "  patrolbot bench all --quick",
         formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -221,17 +221,20 @@ class Ros2Node:
                     self._cond.wait()
                 if not self._queue:
                     return
-                item = self._queue.popleft()
+                items = list(self._queue)  # everything queued: one wake-up per burst, not per record
+                self._queue.clear()
                 self._inflight = True
+                self._cond.notify_all()  # writers waiting for space (block=True)
             c0 = time.thread_time()
-            try:
-                outs = [item[1:]] if item[0] == "msg" else self.translator.feed(item[1])
-                for ep, msg in outs:
-                    self._publish(ep, msg)
-            except Exception as exc:  # a bad record must not kill the node
-                self.errors += 1
-                if self.errors == 1:
-                    log.warning("ROS 2 publishing failed: %s: %s", type(exc).__name__, exc)
+            for item in items:
+                try:
+                    outs = [item[1:]] if item[0] == "msg" else self.translator.feed(item[1])
+                    for ep, msg in outs:
+                        self._publish(ep, msg)
+                except Exception as exc:  # a bad record must not kill the node
+                    self.errors += 1
+                    if self.errors == 1:
+                        log.warning("ROS 2 publishing failed: %s: %s", type(exc).__name__, exc)
             self.worker_cpu_s += time.thread_time() - c0
             with self._cond:
                 self._inflight = False

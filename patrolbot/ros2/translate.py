@@ -65,8 +65,8 @@ STREAM_ENDPOINTS: dict[str, tuple[str, ...]] = {
     "sim/truth": ("ground_truth",),
 }
 
-PATH_MIN_STEP_M = 0.01  # reference_path keeps a pose when it moved this far ...
-PATH_MIN_TURN_RAD = math.radians(1.0)  # ... or turned this much since the last one kept
+PATH_MIN_STEP_M = 0.05  # reference_path keeps a pose when it moved this far ...
+PATH_MIN_TURN_RAD = math.radians(3.0)  # ... or turned this much since the last one kept
 PATH_MAX_POSES = 20000  # beyond: every other pose is dropped (a 30-minute run at 10 Hz fits)
 MAX_INTEGRATION_DT_S = 1.0
 
@@ -125,7 +125,7 @@ class Translator:
         self.battery_low_v: float | None = None
         self.hardware_id = robot_id
         # latest values, for diagnostics and integration
-        self._sip: dict[str, Any] | None = None
+        self._sip_raw: bytes | None = None
         self._wheels: dict[str, Any] | None = None
         self._battery: dict[str, Any] | None = None
         self._last_diag_ns: int | None = None
@@ -134,6 +134,7 @@ class Translator:
         # the reference path of the current tracking run
         self._path: list[Any] = []
         self._path_last: tuple[float, float, float] | None = None
+        self._path_tail: Any = None
         self._path_t: float | None = None
         self._last_path_pub_ns: int | None = None
 
@@ -143,7 +144,13 @@ class Translator:
         parts = record.topic.split("/", 2)
         if len(parts) < 3:
             return []
-        handler = self._HANDLERS.get(parts[2])
+        stream = parts[2]
+        if stream == "state/sip":  # only diagnostics read it (its flags): decoded when they are due
+            self._sip_raw = record.data
+            return []
+        if stream == "state/link" and not self._diagnostics_due(record.log_time_ns):
+            return []
+        handler = self._HANDLERS.get(stream)
         if handler is None:
             return []
         payload = json.loads(record.data)
@@ -202,10 +209,6 @@ class Translator:
             t, self.o.base_frame, p["voltage"], float("nan") if soc is None else float(soc) / 100.0, status,
             m.BatteryState.POWER_SUPPLY_TECHNOLOGY_UNKNOWN, self.hardware_id))]
 
-    def _sip_fields(self, p: dict[str, Any], t: int) -> list[tuple[str, Any]]:  # noqa: ARG002
-        self._sip = p.get("fields") or None
-        return []
-
     def _info(self, p: dict[str, Any], t: int) -> list[tuple[str, Any]]:  # noqa: ARG002
         ident = p.get("identity") or {}
         params = p.get("params") or {}
@@ -223,12 +226,13 @@ class Translator:
             self.hardware_id = serial
         return []
 
-    def _link(self, p: dict[str, Any], t: int) -> list[tuple[str, Any]]:
+    def _diagnostics_due(self, t: int) -> bool:
         if "diagnostics" not in self._on:
-            return []
-        period = int(self.o.diagnostics_period_s * 1e9)
-        if self._last_diag_ns is not None and 0 <= t - self._last_diag_ns < period:
-            return []
+            return False
+        last = self._last_diag_ns
+        return last is None or not 0 <= t - last < int(self.o.diagnostics_period_s * 1e9)
+
+    def _link(self, p: dict[str, Any], t: int) -> list[tuple[str, Any]]:
         self._last_diag_ns = t
         return [("diagnostics", m.diagnostic_array(t, self.diagnostics(p)))]
 
@@ -239,7 +243,7 @@ class Translator:
         counters = link.get("counters") or {}
         out = [m.diagnostic_status(_LINK_LEVEL.get(state, m.WARN), f"{name}: link", state, hw,
                                    {"state": state, **counters})]
-        sip = self._sip
+        sip = (json.loads(self._sip_raw).get("fields") or None) if self._sip_raw is not None else None
         if sip is None or state != "connected":
             why = "no SIP yet" if sip is None else f"link {state}"
             for task in ("motors", "e-stop", "wheels"):
@@ -286,12 +290,13 @@ class Translator:
             return out
         new_run = self._path_t is None or tr < self._path_t - 1e-9
         if new_run:
-            self._path, self._path_last, self._last_path_pub_ns = [], None, None
+            self._path, self._path_last, self._path_tail, self._last_path_pub_ns = [], None, None, None
         self._path_t = tr
         last = self._path_last
+        self._path_tail = m.pose_stamped(t, self.o.odom_frame, x, y, th)
         if last is None or math.hypot(x - last[0], y - last[1]) >= PATH_MIN_STEP_M or \
                 abs(math.remainder(th - last[2], math.tau)) >= PATH_MIN_TURN_RAD:
-            self._path.append(m.pose_stamped(t, self.o.odom_frame, x, y, th))
+            self._path.append(self._path_tail)
             self._path_last = (x, y, th)
             if len(self._path) > PATH_MAX_POSES:
                 self._path = self._path[::2]
@@ -301,8 +306,12 @@ class Translator:
         return out
 
     def _path_message(self, t: int) -> tuple[str, Any]:
+        """The poses kept so far, ending with the latest reference pose (kept or not)."""
         self._last_path_pub_ns = t
-        return "reference_path", m.path(t, self.o.odom_frame, list(self._path))
+        poses = list(self._path)
+        if self._path_tail is not None and (not poses or poses[-1] is not self._path_tail):
+            poses.append(self._path_tail)
+        return "reference_path", m.path(t, self.o.odom_frame, poses)
 
     def _summary(self, p: dict[str, Any], t: int) -> list[tuple[str, Any]]:  # noqa: ARG002
         if "reference_path" in self._on and self._path:
@@ -324,7 +333,7 @@ class Translator:
 
     _HANDLERS: dict[str, Callable[[Translator, dict[str, Any], int], list[tuple[str, Any]]]] = {
         "state/odom": _odom, "state/tf": _tf, "state/wheels": _wheel_msg, "state/battery": _battery_msg,
-        "state/sip": _sip_fields, "state/info": _info, "state/link": _link,
+        "state/info": _info, "state/link": _link,
         "control/reference": _reference, "control/error": _error, "control/summary": _summary,
         "sim/truth": _truth,
     }
