@@ -128,6 +128,19 @@ def test_ros2_log_is_ros2msg_cdr_and_carries_the_same_values(tracked):
     assert children.count("base_link") == children.count("reference") == len(odom)
 
 
+def test_a_cut_ros2_log_is_recovered_as_a_ros2_log(tracked, tmp_path):
+    from patrolbot.telemetry.recover import recover
+
+    d, _, _ = tracked
+    data = (d / "run.ros2.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap.active"
+    cut.write_bytes(data[: len(data) * 2 // 3])  # what a kill -9 mid-run leaves
+    res = recover(cut)
+    assert res.data_lost and 0 < res.messages_kept
+    types, msgs = ros2_log(str(tmp_path / "cut.mcap"))  # rosbags insists on the ros2 profile
+    assert types[f"{NS}/odom"] == ODOM and sum(len(v) for v in msgs.values()) == res.messages_kept
+
+
 def test_log_format_ros2_alone_and_replay_refuses_it(tmp_path, capsys):
     path = tmp_path / "only.mcap"
     rc = main(["run", "sim://", "--trajectory", "circle", "--settle", "0", "--no-zenoh", "--log", str(path),

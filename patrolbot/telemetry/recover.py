@@ -7,7 +7,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
@@ -119,6 +119,17 @@ def _salvage(src: Path, writer: Writer | None, result: RecoverResult) -> None:
         result.bytes_lost = max(0, result.bytes_total - good_end)
 
 
+def _profile(src: Path) -> str:
+    """The source's header profile ("" for patrolbot JSON logs, "ros2" for ROS 2 logs), kept as is."""
+    try:
+        with open(src, "rb") as f:
+            for rec in StreamReader(f, record_size_limit=2**20).records:
+                return rec.profile if isinstance(rec, Header) else ""
+    except Exception:
+        pass
+    return ""
+
+
 def scan(src: str | os.PathLike[str]) -> RecoverResult:
     """Read what `recover` would keep without writing anything."""
     result = RecoverResult(str(src), None)
@@ -144,7 +155,7 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str] | None = No
     try:
         with fout:
             w = Writer(fout, chunk_size=CHUNK_LIMIT - 4096, compression=CompressionType.ZSTD)
-            w.start(profile="", library=f"{LIBRARY} (recovered)")
+            w.start(profile=_profile(src), library=f"{LIBRARY} (recovered)")
             _salvage(src, w, result)
             w.finish()
         os.replace(tmp, out)
