@@ -50,7 +50,7 @@ def _convert(quick: bool) -> dict[str, Any]:
     cycles = res.cycles
     opts = build_ros2_options({"enabled": True})
     repeats = 2 if quick else 7  # the first pass warms up rosbags' generated serialisers: not counted
-    best = None
+    best = float("inf")
     msgs = nbytes = 0
     for i in range(repeats + 1):
         tr = Translator(opts, "emu0001", endpoints=SERVE_ENDPOINTS)
@@ -62,7 +62,7 @@ def _convert(quick: bool) -> dict[str, Any]:
                 msgs += 1
         dt = time.thread_time() - c0
         if i:
-            best = dt if best is None else min(best, dt)
+            best = min(best, dt)
     json_bytes = sum(len(r.data) for r in keep.records)
     return {"convert_us_per_cycle": rnd(best / cycles * 1e6, 1), "ros2_msgs_per_cycle": rnd(msgs / cycles, 2),
             "ros2_bytes_per_cycle": rnd(nbytes / cycles, 1),

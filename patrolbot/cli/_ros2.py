@@ -154,8 +154,11 @@ def run_setup(args: argparse.Namespace, process: str = "run") -> tuple[Callable[
         if conf is not None:
             zsink = ZenohSink(conf, robot_id, process, required=wanted(args) or zenoh_explicit(args))
             if wanted(args):
+                from ..errors import UnavailableError
                 from ..ros2.node import Ros2Node
 
+                if zsink.session is None:
+                    raise UnavailableError("--ros2: no Zenoh session could be opened")
                 # the loop expresses the emulator's truth in its own odometry frame
                 out.append(Ros2Node(zsink.session, opts, robot_id, endpoints=endpoints,
                                     truth_frame=opts.odom_frame, block=lockstep))

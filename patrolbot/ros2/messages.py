@@ -16,7 +16,7 @@ from rosbags.typesys import Stores, get_typestore
 
 STORE = Stores.ROS2_JAZZY
 TS = get_typestore(STORE)
-_T = TS.types
+_T: dict[str, Any] = TS.types  # generated classes; typed Any (their constants are class attributes)
 
 ODOMETRY = "nav_msgs/msg/Odometry"
 PATH = "nav_msgs/msg/Path"

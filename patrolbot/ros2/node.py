@@ -153,7 +153,8 @@ class Ros2Node:
         key = data_key(self.domain, ep.fqn(self.namespace), ep.type, m.type_hash(ep.type))
         token_key = self._token(ep, eid)
         reliability = zenoh.Reliability.BEST_EFFORT if ep.qos.best_effort else zenoh.Reliability.RELIABLE
-        publisher, advanced = None, False
+        publisher: Any = None
+        advanced = False
         if ep.qos.transient_local:  # late joiners get the last `depth` samples, as rmw_zenoh does it
             import zenoh.ext as zext
 
@@ -308,11 +309,11 @@ class Ros2Node:
                 raise ValueError(f"{len(raw)} bytes (at most {MAX_CMD_BYTES})")
             v, w = self._decode_twist(raw)
         except ValueError as exc:
-            reason = f"cmd_vel ({self.cmd_endpoint.type}): {exc}"
+            why = f"cmd_vel ({self.cmd_endpoint.type}): {exc}"
             with self._cmd_lock:
                 self.cmd.malformed += 1
-                self.cmd.last_reason = reason
-            self.commands.refuse("malformed", reason)
+                self.cmd.last_reason = why
+            self.commands.refuse("malformed", why)
             return
         with self._cmd_lock:
             self.cmd.publishers.add(pub_gid)

@@ -204,7 +204,9 @@ class Translator:
         if "battery_state" not in self._on:
             return []
         soc = p.get("state_of_charge")
-        status = _CHARGE_STATUS.get(p.get("charge_state"), m.BatteryState.POWER_SUPPLY_STATUS_UNKNOWN)
+        charge = p.get("charge_state")
+        status = _CHARGE_STATUS.get(charge, m.BatteryState.POWER_SUPPLY_STATUS_UNKNOWN) \
+            if isinstance(charge, int) else m.BatteryState.POWER_SUPPLY_STATUS_UNKNOWN
         return [("battery_state", m.battery_state(
             t, self.o.base_frame, p["voltage"], float("nan") if soc is None else float(soc) / 100.0, status,
             m.BatteryState.POWER_SUPPLY_TECHNOLOGY_UNKNOWN, self.hardware_id))]
