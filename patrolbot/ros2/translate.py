@@ -148,8 +148,10 @@ class Translator:
         if stream == "state/sip":  # only diagnostics read it (its flags): decoded when they are due
             self._sip_raw = record.data
             return []
-        if stream == "state/link" and not self._diagnostics_due(record.log_time_ns):
-            return []
+        if stream == "state/link":  # diagnostics at most once per period (record time)
+            if not self._diagnostics_due(record.log_time_ns):
+                return []
+            self._last_diag_ns = record.log_time_ns
         handler = self._HANDLERS.get(stream)
         if handler is None:
             return []
@@ -235,7 +237,6 @@ class Translator:
         return last is None or not 0 <= t - last < int(self.o.diagnostics_period_s * 1e9)
 
     def _link(self, p: dict[str, Any], t: int) -> list[tuple[str, Any]]:
-        self._last_diag_ns = t
         return [("diagnostics", m.diagnostic_array(t, self.diagnostics(p)))]
 
     def diagnostics(self, link: dict[str, Any]) -> list[Any]:
