@@ -28,7 +28,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
     "driver": ("patrolbot.robot", "patrolbot.options", "patrolbot.pairing", "patrolbot.link",
                "patrolbot.state", "patrolbot.odometry"),
     "emulator": ("sim_server",),
-    "telemetry": ("patrolbot.telemetry",),
+    "telemetry": ("patrolbot.telemetry", "patrolbot.ros2"),
     "controller": ("controller",),
     "app": ("patrolbot.app",),
     "service": ("patrolbot.service", "patrolbot.bench", "patrolbot.sdnotify"),

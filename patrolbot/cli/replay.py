@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 from ..errors import UsageError
 
@@ -28,6 +29,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from ._foxglove import add_foxglove_argument
 
     add_foxglove_argument(p, "with --no-zenoh the log goes to the live view only")
+    from ._ros2 import add_ros2_arguments
+
+    add_ros2_arguments(p, what="the log's driver and run topics (as `serve --ros2` would)")
     p.set_defaults(func=run)
 
 
@@ -41,19 +45,27 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--rate {args.rate}: must be >= 0 (0 = as fast as possible)")
     if args.prefix is not None:
         check_prefix(args.prefix)
+    from . import _ros2
     from ._foxglove import foxglove_from_args
 
+    _ros2.check_zenoh(args)
+    _ros2.refuse_ros2_log(args.file)
     robot = args.robot_id or robot_of_log(args.file) or "unknown"
     conf = zenoh_from_args(args)
-    fox = foxglove_from_args(args)
+    if conf is not None and _ros2.wanted(args):
+        _ros2.options(args)  # bad flags or a missing extra fail before anything is opened
+        _ros2.enable_timestamping(conf)
+    fox = foxglove_from_args(args)  # a taken port fails now (69)
     sink = None
+    node = None
     try:
         # replay exists to publish: failing to open Zenoh is an error, and it must not drop messages
         sink = None if conf is None else ZenohSink(conf, robot, "replay", required=True, block=True,
                                                    root=args.prefix or ROOT)
-        outputs = [s.write for s in (sink, fox) if s is not None]
+        node = None if sink is None else _ros2.replay_node(args, sink.session, robot, args.file)
+        outputs = [s.write for s in (sink, node, fox) if s is not None]
 
-        def publish(record) -> None:
+        def publish(record: Any) -> None:
             for write in outputs:
                 write(record)
 
@@ -61,7 +73,11 @@ def run(args: argparse.Namespace) -> int:
                            loop=args.loop, prefix=args.prefix, robot_id=args.robot_id, progress=sys.stderr)
         if sink:
             sink.flush(5.0)
+        if node is not None:
+            node.flush(5.0)
     finally:
+        if node is not None:
+            node.close()
         if sink:
             sink.close()
         if fox is not None:

@@ -87,6 +87,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     add_zenoh_arguments(p)
     add_foxglove_argument(p)
+    from ._ros2 import add_ros2_arguments
+
+    add_ros2_arguments(p, log_format=True, what="the run (odom, /tf, reference_path, tracking_error, ...)")
     p.set_defaults(func=run)
 
 
@@ -105,24 +108,6 @@ def _positive(name: str, value: float) -> float:
     if not (math.isfinite(value) and value > 0):
         raise UsageError(f"{name} must be a positive number of seconds, got {value}")
     return value
-
-
-def zenoh_sinks(args: argparse.Namespace, process: str = "run", extra: list[Any] | None = None):
-    """A `sinks(robot_id)` factory for run_tracking from the zenoh flags (None with --no-zenoh),
-    plus the `extra` sinks (e.g. the Foxglove live view) either way."""
-    extra = [s for s in extra or [] if s is not None]
-    if getattr(args, "no_zenoh", False):
-        return (lambda robot_id: list(extra)) if extra else None
-    from ..telemetry.zenoh_config import zenoh_from_args
-
-    zenoh_from_args(args)  # a bad --zenoh-config fails now, before the robot is opened
-
-    def make(robot_id: str) -> list[Any]:
-        from ..telemetry.zenoh_sink import sink_from_args
-
-        return [sink_from_args(args, robot_id, process), *extra]
-
-    return make
 
 
 def run(args: argparse.Namespace) -> int:
@@ -157,12 +142,15 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, ie: tuple[float, float, float], fox: Any) -> RunResult:
     from ..app.runner import run_tracking
+    from ._ros2 import run_setup
+
+    sinks, log_path = run_setup(args, extra=[fox])
 
     return run_tracking(
         args.robot, args.trajectory, controller=args.controller, gains=args.gains, initial_error=ie,
         pose_source=args.pose_source, command=args.command_mode, settle_s=args.settle,
         realtime=True if args.realtime else None, scenario=args.scenario,
-        sim_overrides=args.sim_set or None, log_path=args.log, sinks=zenoh_sinks(args, extra=[fox]),
+        sim_overrides=args.sim_set or None, log_path=log_path, sinks=sinks,
         robot_params=args.robot_params, robot_id=args.robot_id, baud=args.baud,
         connect_timeout_s=args.timeout, link_timeout_s=args.link_timeout, stale_s=args.stale,
         resume_s=args.resume,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 from ..telemetry import records as rec
@@ -23,7 +24,10 @@ class TruthPublisher:
     and to `extra_sinks` (e.g. the Foxglove live view), with the scene records derived from it
     (viz/truth, viz/truth_path: telemetry.viz)."""
 
-    def __init__(self, server: Any, session: Any, extra_sinks: list[Any] | None = None) -> None:
+    def __init__(self, server: Any, session: Any, extra_sinks: list[Any] | None = None,
+                 robot_sinks: Callable[[str], list[Any]] | None = None) -> None:
+        """`extra_sinks` get every robot's records (e.g. the Foxglove live view); `robot_sinks(robot_id)`
+        adds sinks for one robot (e.g. its ROS 2 node). All are closed here too."""
         from ..telemetry.bus import TelemetryBus
         from ..telemetry.viz import attach_viz
         from ..telemetry.zenoh_sink import ZenohSink
@@ -36,7 +40,8 @@ class TruthPublisher:
         self.extra_sinks = [s for s in extra_sinks or [] if s is not None]
         self.buses = []
         for emu, sink in zip(self.emulators, self.sinks):
-            bus = TelemetryBus(emu.robot_id, [s for s in (sink, *self.extra_sinks) if s is not None])
+            own = list(robot_sinks(emu.robot_id)) if robot_sinks is not None else []
+            bus = TelemetryBus(emu.robot_id, [s for s in (sink, *own, *self.extra_sinks) if s is not None])
             attach_viz(bus)
             self.buses.append(bus)
         self.published = 0
