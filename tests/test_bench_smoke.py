@@ -87,7 +87,8 @@ def test_ros2(capsys):
     r = _bench(capsys, "ros2", "--quick", "--json", "--duration", "2")
     c = r["convert"]
     assert c["convert_us_per_cycle"] > 0 and c["cycles"] > 300
-    assert 6 <= c["ros2_msgs_per_cycle"] <= 7 and 12 <= c["records_per_cycle"] <= 14  # odom, tf x2, ...
+    # odom, tf x2, ...; the JSON input includes the 3D scene's viz/* records (about 2.5 a cycle)
+    assert 6 <= c["ros2_msgs_per_cycle"] <= 7 and 12 <= c["records_per_cycle"] <= 18
     assert c["ros2_bytes_per_cycle"] > 1000
     conds = r["conditions"]
     assert set(conds) == {"zenoh", "zenoh+ros2"} and r["ros2_worker_ms_per_cycle"] > 0
