@@ -1,3 +1,78 @@
-"""patrolbot: ARCOS driver, controller and emulator for the MobileRobots PatrolBot."""
+"""patrolbot: ARCOS driver, controller and emulator for the MobileRobots PatrolBot.
 
-__version__ = "0.1.0"
+The public API is the names in `__all__` (documented in the README), for example::
+
+    from patrolbot import Robot, LinkError
+
+They are loaded lazily (PEP 562 module `__getattr__`). This is for import cost only, not to hide
+an import cycle: the emulator and the protocol codec import `patrolbot.protocol`, which runs this
+file, and must not pull in the driver, numpy or Zenoh. `__version__` is read from the installed
+package's metadata (the one version source is pyproject.toml), also on first use.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+# public name -> the module that defines it. When a module moves, change it here (one line each);
+# tests/test_packaging.py checks that every name resolves.
+_API = {
+    "Robot": "patrolbot.robot",
+    "RobotInfo": "patrolbot.robot",
+    "MotionLimits": "patrolbot.robot",
+    "RobotState": "patrolbot.state",
+    "Pose": "patrolbot.state",
+    "Truth": "patrolbot.state",
+    "LinkHealth": "patrolbot.state",
+    "RobotParams": "patrolbot.params",
+    "load_robot_params": "patrolbot.params",
+    "RobotAddress": "patrolbot.transport",
+    "parse_robot": "patrolbot.transport",
+    "PatrolbotError": "patrolbot.errors",
+    "ConfigError": "patrolbot.errors",
+    "UsageError": "patrolbot.errors",
+    "UnavailableError": "patrolbot.errors",
+    "LinkError": "patrolbot.errors",
+    "IOFailure": "patrolbot.errors",
+}
+
+__all__ = [  # = "__version__" and the keys of _API (tests/test_packaging.py checks)
+    "__version__",
+    "Robot", "RobotInfo", "MotionLimits", "RobotState", "Pose", "Truth", "LinkHealth",
+    "RobotParams", "load_robot_params", "RobotAddress", "parse_robot",
+    "PatrolbotError", "ConfigError", "UsageError", "UnavailableError", "LinkError", "IOFailure",
+]
+
+if TYPE_CHECKING:  # what type checkers and IDEs see; at run time __getattr__ below does the work
+    from .errors import ConfigError, IOFailure, LinkError, PatrolbotError, UnavailableError, UsageError
+    from .params import RobotParams, load_robot_params
+    from .robot import MotionLimits, Robot, RobotInfo
+    from .state import LinkHealth, Pose, RobotState, Truth
+    from .transport import RobotAddress, parse_robot
+
+    __version__: str
+
+
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("patrolbot")
+    except metadata.PackageNotFoundError:  # a source tree on sys.path that was never installed
+        return "0+unknown"
+
+
+def __getattr__(name: str) -> Any:
+    if name == "__version__":
+        value: Any = _version()
+    elif name in _API:
+        value = getattr(importlib.import_module(_API[name]), name)
+    else:
+        raise AttributeError(f"module 'patrolbot' has no attribute {name!r}")
+    globals()[name] = value  # once loaded, a plain module attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

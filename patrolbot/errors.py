@@ -6,7 +6,7 @@ from __future__ import annotations
 EXIT_OK = 0
 EXIT_FAILURE = 1  # unexpected error, or a run that aborted
 EXIT_USAGE = 2  # bad command-line value (argparse's own code)
-EXIT_UNAVAILABLE = 69  # robot, serial device, host or Zenoh endpoint not reachable
+EXIT_UNAVAILABLE = 69  # robot, serial device, host or Zenoh endpoint not reachable; optional package missing
 EXIT_IOERR = 74  # file could not be read or written
 EXIT_CONFIG = 78  # invalid configuration file or value
 EXIT_INTERRUPTED = 130  # SIGINT
@@ -44,3 +44,7 @@ class IOFailure(PatrolbotError):
     """A file could not be read or written."""
 
     exit_code = EXIT_IOERR
+
+
+class MissingDependency(UnavailableError):
+    """An optional package (an extra such as `patrolbot[plots]`) is needed but not installed."""

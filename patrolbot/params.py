@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .config import bounded, build, load_yaml
 from .errors import ConfigError
-from .paths import configs_dir, resolve_config
+from .paths import config_files, resolve_config, search_path
 
 
 @dataclass(frozen=True)
@@ -120,12 +120,13 @@ def params_for_subclass(subclass: str) -> RobotParams:
     """The parameter set whose identity.subclass matches (case-insensitive), or a clear error."""
     wanted = subclass.lower()
     seen = []
-    for path in sorted((configs_dir() / "robots").glob("*.yaml")):
+    for path in config_files("robots").values():
         params = load_robot_params(path)
         seen.append(params.identity.subclass)
         if params.identity.subclass.lower() == wanted:
             return params
     raise ConfigError(
-        f"no parameters for robot subclass {subclass!r} under {configs_dir() / 'robots'} "
+        f"no parameters for robot subclass {subclass!r} in robots/ of "
+        f"{', '.join(str(folder) for _, folder in search_path())} "
         f"(known: {', '.join(seen) or 'none'})"
     )

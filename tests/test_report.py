@@ -24,10 +24,11 @@ from controller.laws import State, make_law
 from controller.metrics import TABLE2_KEYS, MetricsAccumulator
 from controller.trajectory import load_trajectory
 from patrolbot.cli import main as cli_main
-from patrolbot.errors import IOFailure, UsageError
+from patrolbot.errors import IOFailure, MissingDependency, UsageError
 from patrolbot.telemetry import records as rec
 from patrolbot.telemetry.bus import TelemetryBus
 from patrolbot.telemetry.mcap_log import McapLogger
+from patrolbot.telemetry.plots import write_plots
 from patrolbot.telemetry.recover import recover
 from patrolbot.telemetry.report import load_run, make_report, pair_index
 from tests.plant_ideal import LagPlant, place
@@ -254,3 +255,18 @@ def test_subprocess_headless(synth, tmp_path):
                         str(tmp_path / "s"), "--json"], capture_output=True, text=True, timeout=60, env=env)
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout.strip().splitlines()[-1])["metrics"] == expected["metrics"]
+
+
+def test_without_matplotlib_the_report_says_how_to_install_it(synth, tmp_path, capsys, monkeypatch):
+    path, expected = synth
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib now fails, as when absent
+    out = tmp_path / "figs"
+    assert cli_main(["report", str(path), "--out", str(out)]) == 69
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pip install 'patrolbot[plots]'" in err[0] and "--no-plots" in err[0]
+    assert not out.exists()
+    with pytest.raises(MissingDependency, match=r"patrolbot\[plots\]"):
+        write_plots(load_run(path), out)
+    assert not out.exists()  # refused before anything was written
+    assert cli_main(["report", str(path), "--no-plots", "--json"]) == 0  # the metrics need no matplotlib
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["metrics"] == expected["metrics"]

@@ -9,10 +9,10 @@ import pytest
 
 from patrolbot.errors import ConfigError
 from patrolbot.params import PhysicalParams
-from patrolbot.paths import configs_dir
+from patrolbot.paths import bundled_dir
 from sim_server.scenario import Faults, Profile, Scenario, Uncertainty, check_scenario, load_scenario
 
-SHIPPED = sorted(p.stem for p in (configs_dir() / "sim").glob("*.yaml"))
+SHIPPED = sorted(p.stem for p in (bundled_dir() / "sim").glob("*.yaml"))
 PHYS = PhysicalParams()
 
 
@@ -32,7 +32,7 @@ def test_every_shipped_scenario_loads_and_says_what_it_models(name):
     sc = load_scenario(name)
     assert sc.name == name
     assert sc.source.endswith(f"{name}.yaml")
-    text = (configs_dir() / "sim" / f"{name}.yaml").read_text(encoding="utf-8")
+    text = (bundled_dir() / "sim" / f"{name}.yaml").read_text(encoding="utf-8")
     header = [ln for ln in text.splitlines()[:3] if ln.startswith("#")]
     assert len(header) >= 1 and len(header[0]) > 20
     if not name.startswith("fault-"):  # configs/sim/fault-*.yaml exist to inject faults

@@ -21,11 +21,11 @@ from helpers_serve import (
     wait_until,
 )
 
-from patrolbot.paths import configs_dir
+from patrolbot.paths import bundled_dir
 from patrolbot.protocol.commands import Cmd
 
-SECURED = str(configs_dir() / "zenoh" / "secured.json5")
-USERS = configs_dir() / "zenoh" / "users.txt"
+SECURED = str(bundled_dir() / "zenoh" / "secured.json5")
+USERS = bundled_dir() / "zenoh" / "users.txt"
 CMD = f"patrolbot/{RID}/cmd"
 
 

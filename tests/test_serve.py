@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import threading
 import time
 
@@ -29,7 +28,6 @@ from helpers_serve import (
     wait_until,
 )
 
-from patrolbot.paths import configs_dir
 from patrolbot.protocol.commands import Cmd
 
 STATE_STREAMS = ("state/pose", "state/odom", "state/wheels", "state/battery", "state/sip", "state/link",
@@ -183,9 +181,10 @@ def test_enable_estop_and_stop(rig):
 
 @pytest.fixture()
 def short_trajectory(tmp_path, monkeypatch):
-    """A bundled-configs copy with a 3 s, 0.5 m straight line (`short`), as $PATROLBOT_CONFIGS."""
+    """A user configs folder holding only a 3 s, 0.5 m straight line (`short`), as $PATROLBOT_CONFIGS;
+    everything else (robot parameters, gains) falls back to the bundled files."""
     cfg = tmp_path / "configs"
-    shutil.copytree(configs_dir(), cfg)
+    (cfg / "trajectories").mkdir(parents=True)
     (cfg / "trajectories" / "short.yaml").write_text(
         "kind: spline\nlabel: test line\nwaypoints: [[0.0, 0.0], [0.5, 0.0]]\n"
         "limits: {v_max: 0.3, a_max: 0.3, j_max: 1.0, a_lat_max: 0.3, w_max: 0.8}\n")

@@ -10,13 +10,13 @@ import pytest
 import zenoh
 from helpers_zenoh import Collector, endpoint, free_port, loopback_conf, wait_until
 
-from patrolbot.paths import configs_dir
+from patrolbot.paths import bundled_dir
 from patrolbot.telemetry import records as r
 from patrolbot.telemetry.bus import TelemetryBus
 from patrolbot.telemetry.zenoh_sink import ZenohSink
 
-SECURED = str(configs_dir() / "zenoh" / "secured.json5")
-USERS = configs_dir() / "zenoh" / "users.txt"
+SECURED = str(bundled_dir() / "zenoh" / "secured.json5")
+USERS = bundled_dir() / "zenoh" / "users.txt"
 T0 = 1_765_000_000_000_000_000
 
 

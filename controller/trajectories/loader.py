@@ -11,7 +11,7 @@ import numpy as np
 
 from patrolbot.config import bounded, build, load_yaml
 from patrolbot.errors import ConfigError
-from patrolbot.paths import configs_dir, resolve_config
+from patrolbot.paths import resolve_config
 
 from . import shapes
 from .reference import PATROLBOT_LIMITS, TS_DEFAULT, Reference, RobotLimits, TrajLimits
@@ -67,11 +67,6 @@ SPECS = {
 
 def load_trajectory(name_or_path: str | Path, robot_limits: RobotLimits | None = None) -> Reference:
     """Load configs/trajectories/NAME.yaml (or a path) into a Reference, refusing what the robot can't do."""
-    text = str(name_or_path)
-    if not (Path(text).suffix or "/" in text or Path(text).exists()):
-        if not (configs_dir() / "trajectories" / f"{text}.yaml").exists():
-            known = sorted(q.stem for q in (configs_dir() / "trajectories").glob("*.yaml"))
-            raise ConfigError(f"unknown trajectory {text!r}: known names are {', '.join(known) or 'none'}")
     path = resolve_config("trajectories", name_or_path)
     return trajectory_from_mapping(load_yaml(path), str(path), robot_limits, name=path.stem)
 

@@ -14,6 +14,7 @@ import sys
 
 from .. import __version__
 from ..errors import EXIT_INTERRUPTED, PatrolbotError
+from ..paths import use_configs_dir
 
 SUBCOMMANDS = [
     "sim",
@@ -27,6 +28,7 @@ SUBCOMMANDS = [
     "dashboard",
     "log",
     "bench",
+    "configs",
 ]
 
 EPILOG = """exit codes:
@@ -39,6 +41,11 @@ EPILOG = """exit codes:
   78  invalid configuration
   130 interrupted (SIGINT); 143 terminated (SIGTERM)
 """
+
+
+CONFIGS_HELP = ("a folder of your own configuration files (robots/, controllers/, trajectories/, sim/, "
+                "zenoh/), searched first; a name it lacks comes from $PATROLBOT_CONFIGS, /etc/patrolbot, "
+                "then the bundled files")
 
 
 class Terminated(KeyboardInterrupt):
@@ -68,6 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
         help="logging level on stderr (default WARNING)",
     )
+    parser.add_argument("--configs", metavar="DIR", default=None, help=CONFIGS_HELP)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
         try:
@@ -77,6 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # subcommand not built yet
             raise
         mod.register(sub)
+    for p in sub.choices.values():  # `patrolbot run --configs DIR ...` works as well as before the command
+        # SUPPRESS: a subcommand without the option must not reset the value given before it
+        p.add_argument("--configs", metavar="DIR", default=argparse.SUPPRESS, help=CONFIGS_HELP)
     return parser
 
 
@@ -94,7 +105,9 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:  # not in the main thread (tests calling main())
         pass
+    previous_configs = None
     try:
+        previous_configs = use_configs_dir(args.configs)
         return int(args.func(args) or 0)
     except PatrolbotError as exc:
         print(f"patrolbot {args.command}: error: {exc}", file=sys.stderr)
@@ -105,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     except BrokenPipeError:
         return 0
+    finally:
+        use_configs_dir(previous_configs)  # main() called in-process (tests) leaves no trace
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -171,12 +171,18 @@ def run(args: argparse.Namespace) -> int:
             except Exception as exc:
                 log.warning("closing zenoh session: %s", exc)
     plots: dict[str, list[str]] = {}
+    plots_skipped = None
     if not args.no_plots:
-        plots = _plots(out, results)
+        from ..telemetry.plots import INSTALL_HINT, have_matplotlib
+
+        if have_matplotlib():
+            plots = _plots(out, results)
+        else:
+            plots_skipped = f"matplotlib is not installed ({INSTALL_HINT})"
     summary = {
         "passed": all(d["passed"] for _, d in results), "out": str(out),
         "wall_s": time.monotonic() - t0, "realtime": bool(args.realtime),
-        "runs": {spec.key: d for spec, d in results}, "plots": plots,
+        "runs": {spec.key: d for spec, d in results}, "plots": plots, "plots_skipped": plots_skipped,
     }
     try:
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -185,8 +191,10 @@ def run(args: argparse.Namespace) -> int:
     say("")
     say(format_table(results))
     say("estimated pose [ground truth]; the paper's column is the worst of its 8 runs on the real robot")
+    if plots_skipped:
+        say(f"figures skipped: {plots_skipped}")
     say(f"{'all three runs passed' if summary['passed'] else 'FAILED'}; "
-        f"logs and plots in {out} ({summary['wall_s']:.1f} s)")
+        f"logs{'' if plots_skipped or args.no_plots else ' and plots'} in {out} ({summary['wall_s']:.1f} s)")
     if args.json:
         print(json.dumps(summary, separators=(",", ":")))
     return 0 if summary["passed"] else 1

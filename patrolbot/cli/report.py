@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from ..errors import MissingDependency
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -24,7 +26,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..telemetry.plots import INSTALL_HINT, have_matplotlib
     from ..telemetry.report import format_table, make_report
+
+    if not args.no_plots and not have_matplotlib():
+        raise MissingDependency(f"the figures need matplotlib, which is not installed: {INSTALL_HINT} "
+                                "(or --no-plots for the metrics only)")
 
     result = make_report(args.file, args.out, robot=args.robot, plots=not args.no_plots)
     for f in result["plots"]:

@@ -13,15 +13,29 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import IOFailure
+from ..errors import IOFailure, MissingDependency
 from .report import RunLog, Series
 
 DPI = 110
 SIZE = (8.0, 6.0)
+INSTALL_HINT = "pip install 'patrolbot[plots]'"
+
+
+def have_matplotlib() -> bool:
+    """True if matplotlib (the `plots` extra) can be imported."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def _pyplot() -> Any:
-    import matplotlib
+    try:
+        import matplotlib
+    except ModuleNotFoundError:
+        raise MissingDependency(
+            f"the figures need matplotlib, which is not installed: {INSTALL_HINT}") from None
 
     matplotlib.use("Agg", force=True)  # never a GUI: reports run headless
     import matplotlib.pyplot as plt
@@ -182,6 +196,7 @@ PLOTS = (("path", plot_path), ("velocities", plot_velocities), ("errors", plot_e
 
 def write_plots(run: RunLog, out_dir: str | Path) -> list[Path]:
     """Write every figure as `<out_dir>/<name>.png`; returns the files in order."""
+    _pyplot()  # MissingDependency before anything is written
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -190,5 +205,5 @@ def write_plots(run: RunLog, out_dir: str | Path) -> list[Path]:
     return [fn(run, out / f"{name}.png") for name, fn in PLOTS]
 
 
-__all__ = ["PLOTS", "plot_errors", "plot_path", "plot_surfaces", "plot_velocities", "time_axis",
-           "write_plots"]
+__all__ = ["INSTALL_HINT", "PLOTS", "have_matplotlib", "plot_errors", "plot_path", "plot_surfaces",
+           "plot_velocities", "time_axis", "write_plots"]

@@ -13,10 +13,11 @@ from typing import Any
 import zenoh
 
 from ..errors import ConfigError
-from ..paths import configs_dir
+from ..paths import config_files, resolve_config
 
 ENV_VAR = "ZENOH_CONFIG"
-PROFILES = ("default", "lan", "secured")
+PROFILES = ("default", "lan", "secured")  # the bundled ones; a user's configs folder may add more
+PROFILE_EXTS = (".yaml", ".json5")
 
 
 _SOURCE_LOC = re.compile(r"\s+at\s+\S+\.rs:\d+\.?")
@@ -34,13 +35,11 @@ def zenoh_message(exc: BaseException) -> str:
 
 
 def profile_path(name: str) -> Path:
-    """Path of a bundled profile under configs/zenoh/ (`default`, `lan`, `secured`)."""
-    folder = configs_dir() / "zenoh"
-    for ext in (".yaml", ".json5"):
-        p = folder / f"{name}{ext}"
-        if p.exists():
-            return p
-    raise ConfigError(f"unknown zenoh profile {name!r}: known profiles are {', '.join(PROFILES)}")
+    """Path of a profile `zenoh/NAME.yaml|.json5` on the configs search path (see patrolbot.paths)."""
+    if name not in config_files("zenoh", PROFILE_EXTS):
+        known = ", ".join(config_files("zenoh", PROFILE_EXTS)) or "none"
+        raise ConfigError(f"unknown zenoh profile {name!r}: known profiles are {known}")
+    return resolve_config("zenoh", name, PROFILE_EXTS)
 
 
 def _load(path: str | os.PathLike[str]) -> zenoh.Config:

@@ -1,0 +1,71 @@
+"""`patrolbot configs [--json]` and `patrolbot configs show KIND/NAME`: where configuration comes from."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from ..errors import ConfigError
+from ..paths import KINDS, config_files, resolve_config, search_path
+
+# file types listed per folder (the systemd unit and the Zenoh password file are shown too)
+EXTS = {"zenoh": (".yaml", ".json5", ".txt"), "systemd": (".service",)}
+
+EPILOG = """examples:
+  patrolbot configs                                  # search path, every name and the file that wins
+  patrolbot --configs ./my-configs configs --json
+  patrolbot configs show trajectories/fig5           # print a file (to copy and edit it)
+  patrolbot configs show systemd/patrolbot.service | sudo tee /etc/systemd/system/patrolbot.service
+"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "configs", help="list the configuration search path and files, or print one file",
+        description="List the folders configuration files are read from (first match wins: --configs, "
+                    "$PATROLBOT_CONFIGS, /etc/patrolbot, then the files bundled with the package) and "
+                    "which file each name resolves to; or print one file.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    sub = p.add_subparsers(dest="configs_command", metavar="ACTION")
+    show = sub.add_parser("show", help="print one configuration file (KIND/NAME, e.g. zenoh/lan)")
+    show.add_argument("name", metavar="KIND/NAME")
+    show.set_defaults(func=run_show)
+    p.set_defaults(func=run_list)
+
+
+def _exts(kind: str) -> tuple[str, ...]:
+    return EXTS.get(kind, (".yaml",))
+
+
+def run_list(args: argparse.Namespace) -> int:
+    folders = search_path()
+    files = {kind: {name: str(path) for name, path in config_files(kind, _exts(kind)).items()}
+             for kind in KINDS}
+    if args.json:
+        print(json.dumps({"search_path": [{"origin": o, "path": str(p)} for o, p in folders],
+                          "files": files}, indent=2))
+        return 0
+    print("search path (first match wins):")
+    for origin, folder in folders:
+        print(f"  {origin:<20} {folder}")
+    for kind in KINDS:
+        print(f"{kind}/")
+        for name, path in files[kind].items():
+            print(f"  {name:<20} {path}")
+    return 0
+
+
+def run_show(args: argparse.Namespace) -> int:
+    kind, sep, name = args.name.partition("/")
+    if not sep or kind not in KINDS or not name:
+        raise ConfigError(f"{args.name!r}: expected KIND/NAME with KIND one of {', '.join(KINDS)}")
+    exts = _exts(kind)
+    for ext in exts:  # a full file name (lan.yaml, patrolbot.service) is accepted too
+        if name.endswith(ext):
+            name = name[: -len(ext)]
+            break
+    path = resolve_config(kind, name, exts)
+    sys.stdout.write(path.read_text(encoding="utf-8"))
+    return 0
