@@ -205,3 +205,42 @@ def test_cli_configs_show_prints_the_winning_file(capsys):
     assert capsys.readouterr().out.startswith("# patrolbot LAN profile")
     assert cli_main(["configs", "show", "lan"]) == 78
     assert "expected KIND/NAME" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- the systemd unit
+
+
+def unit_settings() -> dict[str, list[str]]:
+    text = (paths.bundled_dir() / "systemd" / "patrolbot.service").read_text(encoding="utf-8")
+    out: dict[str, list[str]] = {}
+    for line in text.replace("\\\n", " ").splitlines():
+        if "=" in line and not line.startswith(("#", "[")):
+            key, _, value = line.partition("=")
+            out.setdefault(key.strip(), []).append(value.strip())
+    return out
+
+
+def test_the_systemd_unit_runs_the_wheel_install_with_a_command_line_the_cli_accepts(tmp_path, monkeypatch):
+    from patrolbot.cli import build_parser
+    from patrolbot.telemetry.zenoh_config import zenoh_config
+
+    unit = unit_settings()
+    env = dict(v.split("=", 1) for v in unit["Environment"])
+    exe, *argv = unit["ExecStart"][0].split()
+    assert exe == "/opt/patrolbot/venv/bin/patrolbot"  # the console script of a venv install
+    argv = [a.replace("${PATROLBOT_ROBOT}", env["PATROLBOT_ROBOT"]) for a in argv]
+    args = build_parser().parse_args(argv)
+    assert args.command == "serve" and args.robot == env["PATROLBOT_ROBOT"]
+    assert args.log == "/var/lib/patrolbot/"
+    assert unit["Type"] == ["notify"] and unit["Restart"] == ["on-failure"]
+    assert unit["RestartPreventExitStatus"] == ["78"] and unit["KillSignal"] == ["SIGTERM"]
+    # ZENOH_CONFIG names a profile that the admin puts in /etc/patrolbot/zenoh/ (docs/robot-pc.md)
+    etc = tmp_path / "etc-patrolbot"
+    monkeypatch.setattr(paths, "SYSTEM_DIR", etc)
+    monkeypatch.delenv(paths.ENV_VAR, raising=False)
+    monkeypatch.setenv("ZENOH_CONFIG", env["ZENOH_CONFIG"])
+    with pytest.raises(ConfigError, match="unknown zenoh profile 'robot'"):
+        zenoh_config()
+    put(etc, "zenoh", "robot.yaml", (paths.bundled_dir() / "zenoh" / "lan.yaml").read_text())
+    assert profile_path(env["ZENOH_CONFIG"]) == etc / "zenoh" / "robot.yaml"
+    zenoh_config()  # parses

@@ -1,0 +1,68 @@
+#!/usr/bin/env bash
+# CI job "the installed copy is the product": build a wheel, install it (not editable, no extras)
+# into a fresh venv, and from a folder outside the checkout run `patrolbot demo`, `patrolbot info
+# sim://` and `patrolbot serve sim://` until it is ready on Zenoh (.ci/serve_ready.py). Every
+# Zenoh endpoint is an explicit free loopback port (never the default 7447), multicast off.
+#
+#   bash .ci/wheel_check.sh            # from anywhere; exits non-zero on the first failure
+set -euo pipefail
+repo="$(cd "$(dirname "$0")/.." && pwd)"
+work="$(mktemp -d "${TMPDIR:-/tmp}/patrolbot-wheel.XXXXXX")"
+trap 'rm -rf "$work"' EXIT
+step() { printf '\n== wheel: %s\n' "$*"; }
+free_port() { python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
+
+step "build"
+python3 -m venv "$work/venv"
+"$work/venv/bin/python" -m pip install -q --upgrade pip
+# build from a copy of what git would commit (tracked and new, not ignored): no stale build/ folder
+# or stray local file can end up in the wheel
+mkdir "$work/src"
+(cd "$repo" && git ls-files -z --cached --others --exclude-standard) | python3 -c '
+import shutil, sys
+from pathlib import Path
+repo, dest = Path(sys.argv[1]), Path(sys.argv[2])
+for name in sys.stdin.buffer.read().decode().split("\0"):
+    if name and (repo / name).is_file():  # a tracked file deleted in the working tree is left out
+        (dest / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(repo / name, dest / name)
+' "$repo" "$work/src"
+"$work/venv/bin/pip" wheel -q --no-deps -w "$work/dist" "$work/src" >"$work/build.log" 2>&1 \
+    || { cat "$work/build.log"; exit 1; }
+wheel=$(ls "$work"/dist/patrolbot-*.whl)
+"$work/venv/bin/python" - "$wheel" <<'PY'
+import sys, zipfile
+names = zipfile.ZipFile(sys.argv[1]).namelist()
+need = ["patrolbot/py.typed", "patrolbot/_configs/robots/patrolbot.yaml", "patrolbot/_configs/zenoh/default.yaml",
+        "patrolbot/_configs/zenoh/secured.json5", "patrolbot/_configs/zenoh/users.txt",
+        "patrolbot/_configs/systemd/patrolbot.service", "patrolbot/_configs/trajectories/fig5.yaml",
+        "patrolbot/_configs/sim/nominal.yaml", "patrolbot/_configs/controllers/smc.yaml",
+        "controller/__init__.py", "sim_server/__init__.py"]
+missing = [n for n in need if n not in names]
+configs = [n for n in names if n.startswith("patrolbot/_configs/")]
+print(f"{sys.argv[1].rsplit('/', 1)[-1]}: {len(names)} files, {len(configs)} under patrolbot/_configs/")
+if missing or any(n.startswith(("tests/", "configs/")) for n in names):
+    sys.exit(f"wheel content wrong: missing {missing}")
+PY
+
+step "install (not editable, core only: no matplotlib)"
+"$work/venv/bin/pip" install -q "$wheel"
+mkdir "$work/run" && cd "$work/run"       # outside the checkout: nothing can come from it
+export PATH="$work/venv/bin:$PATH"
+unset PATROLBOT_CONFIGS ZENOH_CONFIG
+python -c 'import patrolbot, sys; assert "site-packages" in patrolbot.__file__, patrolbot.__file__; print(patrolbot.__file__)'
+if python -c 'import matplotlib' 2>/dev/null; then echo "matplotlib should not be installed by the core wheel"; exit 1; fi
+patrolbot --version
+
+step "patrolbot info sim://"
+patrolbot info sim://
+
+step "patrolbot demo (figures skipped without the plots extra)"
+patrolbot demo --zenoh-listen "tcp/127.0.0.1:$(free_port)" 2>&1 | tee demo.out
+grep -q "figures skipped: matplotlib is not installed" demo.out
+ls patrolbot-demo-*/case-a.mcap >/dev/null
+
+step "patrolbot serve sim:// (ready on Zenoh, SIGTERM, exit 0)"
+python "$repo/.ci/serve_ready.py"
+
+step "ok"
