@@ -207,25 +207,36 @@ class Robot:
             self._thread.start()
             self._wait_connected(self.connect_timeout_s)
         except BaseException:
-            self._teardown()
+            # Interrupted (SIGINT/SIGTERM) or timed out mid-handshake: the server may already be
+            # open (OPEN sent), so close it cleanly like close() does before releasing the link.
+            self._close_session(waiting_in=("connected", "connecting"))
             raise
         assert self.info is not None
         return self.info
 
     def close(self) -> None:
         """Stop (VEL 0, RVEL 0), ENABLE 0, CLOSE 1, then release the link. Safe to call twice."""
-        with self._lock:
-            sess = self._session
-            if sess is not None and self._transport is not None and not sess.closed:
-                sess.close(time.monotonic())
-                self._flush_quiet()
-        deadline = time.monotonic() + self._timing.close_gap_s + 0.5
-        while self._thread is not None and self._thread.is_alive() and time.monotonic() < deadline:
+        self._close_session(waiting_in=("connected",))
+
+    def _close_session(self, waiting_in: tuple[str, ...]) -> None:
+        """Start the session's clean close, wait (bounded) while the link is in one of `waiting_in`
+        for the I/O thread to send the CLOSE that follows close_gap_s, then tear down; the
+        teardown happens even if a second signal interrupts the wait."""
+        try:
             with self._lock:
-                if self._session is None or self._session.closed or self._link_state != "connected":
-                    break
-            time.sleep(POLL_S)
-        self._teardown()
+                sess = self._session
+                if sess is not None and self._transport is not None and not sess.closed:
+                    sess.close(time.monotonic())
+                    self._flush_quiet()
+            deadline = time.monotonic() + self._timing.close_gap_s + 0.5
+            while self._thread is not None and self._thread.is_alive() and time.monotonic() < deadline:
+                with self._lock:
+                    if (self._session is None or self._session.closed
+                            or self._link_state not in waiting_in):
+                        break
+                time.sleep(POLL_S)
+        finally:
+            self._teardown()
 
     def _teardown(self) -> None:
         self._stop.set()

@@ -7,6 +7,7 @@ should call `require_capture()` (a clean pytest skip when it is absent).
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass
 from functools import cache
@@ -93,11 +94,26 @@ def parse_decode(note: str) -> Decoded | None:
     return Decoded(int(m.group(1)), tuple(m.group(2).split("/")), argtype, value)
 
 
+def in_ci() -> bool:
+    """True when $CI says this is a CI run (.ci/run sets CI=true, as most CI systems do)."""
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
+
+
+def capture_path() -> Path:
+    """$PATROLBOT_ARIA_CAPTURE if set, else ../shared/vectors/aria-client-capture.txt beside the checkout."""
+    env = os.environ.get("PATROLBOT_ARIA_CAPTURE")
+    return Path(env) if env else CAPTURE_PATH
+
+
 def require_capture(path: Path | str | None = None) -> dict[str, list[Connection]]:
-    """`load_capture`, or skip the calling test cleanly if the file is not there."""
+    """`load_capture`; if the file is not there, skip the calling test with the reason, except in
+    CI, where the compatibility check must not silently vanish: there the test fails."""
     import pytest
 
-    p = Path(path) if path is not None else CAPTURE_PATH
+    p = Path(path) if path is not None else capture_path()
     if not p.is_file():
-        pytest.skip(f"ARIA capture not found at {p}")
+        msg = f"ARIA capture not found at {p} (the shared/ folder belongs beside the checkout)"
+        if in_ci():
+            pytest.fail(f"{msg}; CI requires it", pytrace=False)
+        pytest.skip(msg)
     return load_capture(p)

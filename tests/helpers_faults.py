@@ -2,22 +2,23 @@
 
 from __future__ import annotations
 
-from patrolbot.protocol.commands import decode_command
-from patrolbot.protocol.framing import PacketReader
+from helpers_emu import CommandLog, Seen
+
 from sim_server.faults import FaultLink
 
 
-class Tap(FaultLink):
-    """A FaultLink that also records (time, cmd, value) of every command the client sent,
-    swallowed by the fault or not."""
+class Tap(CommandLog, FaultLink):
+    """A FaultLink that also records Seen(time, cmd, value) of every command the client sent,
+    swallowed by the fault or not (`sent`, the same list as `cmds`)."""
 
     def __init__(self, *a, **kw) -> None:
         super().__init__(*a, **kw)
-        self.reader = PacketReader()
-        self.sent: list[tuple[float, int, int | None]] = []
+        self._init_log()
+
+    @property
+    def sent(self) -> list[Seen]:
+        return self.cmds
 
     def inbound(self, data: bytes, now: float) -> bytes:
-        for body in self.reader.feed(data):
-            c = decode_command(body)
-            self.sent.append((now, c.cmd, c.value))
+        self._record(data, now)
         return super().inbound(data, now)

@@ -5,53 +5,16 @@ from __future__ import annotations
 
 import json
 import threading
-import time
-from dataclasses import dataclass
 from typing import Any
 
 import zenoh
+from helpers_emu import CommandRecorder, Seen, start_emulator, tcp_url
 from helpers_zenoh import Collector, endpoint, free_port, loopback_conf, wait_until
-
-from patrolbot.params import load_robot_params
-from patrolbot.protocol.commands import Cmd, decode_command
-from patrolbot.protocol.framing import PacketReader
-from sim_server.listeners import Link
-from sim_server.scenario import load_scenario
-from sim_server.server import EmulatorServer
 
 RID = "emu0001"
 
 
-@dataclass(frozen=True)
-class Seen:
-    t: float  # host monotonic time the emulator received it
-    cmd: int
-    value: int | None
-
-
-class RecordingLink(Link):
-    """Passes bytes through unchanged and decodes every client command (time, number, value)."""
-
-    def __init__(self) -> None:
-        self.reader = PacketReader()
-        self.seen: list[Seen] = []
-        self._lock = threading.Lock()
-
-    def inbound(self, data: bytes, now: float) -> bytes:
-        for body in self.reader.feed(data):
-            pkt = decode_command(body)
-            with self._lock:
-                self.seen.append(Seen(time.monotonic(), pkt.cmd, pkt.value))
-        return data
-
-    def commands(self, *cmds: int, since: float = 0.0) -> list[Seen]:
-        with self._lock:
-            return [s for s in self.seen if s.t >= since and (not cmds or s.cmd in cmds)]
-
-    def motion(self, since: float = 0.0) -> list[Seen]:
-        """VEL/RVEL/VEL2/ROTATE/MOVE/HEAD commands with a non-zero value."""
-        moving = (Cmd.VEL, Cmd.RVEL, Cmd.VEL2, Cmd.ROTATE, Cmd.MOVE, Cmd.HEAD)
-        return [s for s in self.commands(*moving, since=since) if s.value]
+RecordingLink = CommandRecorder  # the emulator link that records every command (helpers_emu)
 
 
 class Emulator:
@@ -59,10 +22,8 @@ class Emulator:
 
     def __init__(self, scenario: str = "nominal") -> None:
         self.link = RecordingLink()
-        self.server = EmulatorServer(load_robot_params("patrolbot"), load_scenario(scenario), port=0,
-                                     link_factory=lambda emu: self.link)
-        self.server.start()
-        self.url = "tcp://" + self.server.endpoints[0]["tcp"]
+        self.server = start_emulator(scenario, link_factory=lambda emu: self.link)
+        self.url = tcp_url(self.server)
         self.emu = self.server.robot(0)
 
     def truth(self) -> tuple[float, float, float]:
@@ -155,5 +116,6 @@ def wait_subscribed(session: zenoh.Session, col: Collector, stream: str = "state
     assert wait_until(lambda: latest(col, stream) is not None, timeout), f"no {stream} within {timeout} s"
 
 
-__all__ = ["RID", "Collector", "Emulator", "RecordingLink", "ServiceThread", "ask", "client", "endpoint",
-           "free_port", "latest", "loopback_conf", "payloads", "put_json", "wait_subscribed", "wait_until"]
+__all__ = ["RID", "Collector", "Emulator", "RecordingLink", "Seen", "ServiceThread", "ask", "client",
+           "endpoint", "free_port", "latest", "loopback_conf", "payloads", "put_json", "wait_subscribed",
+           "wait_until"]

@@ -2,22 +2,14 @@
 
 from __future__ import annotations
 
-import socket
 import threading
-import time
-from collections.abc import Callable
 from typing import Any
 
 import zenoh
+from helpers_emu import free_port as free_port  # re-exported: tests import it from here too
+from helpers_emu import wait_until as wait_until
 
 from patrolbot.telemetry.zenoh_config import zenoh_config
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def loopback_conf(listen: list[str] | None = None, connect: list[str] | None = None,
@@ -31,16 +23,6 @@ def loopback_conf(listen: list[str] | None = None, connect: list[str] | None = N
 
 def endpoint(port: int, proto: str = "tcp") -> str:
     return f"{proto}/127.0.0.1:{port}"
-
-
-def wait_until(pred: Callable[[], bool], timeout: float = 5.0, step: float = 0.02) -> bool:
-    """Poll `pred` until it is true or `timeout` passes."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
 
 
 class Collector:

@@ -41,9 +41,20 @@ def test_capture_structure(capture: dict[str, list[list[Line]]]) -> None:
     assert len(lines(capture)) == 247
 
 
-def test_missing_capture_file_skips_cleanly(tmp_path) -> None:
+def test_missing_capture_file_skips_cleanly_but_fails_in_ci(tmp_path, monkeypatch) -> None:
+    monkeypatch.delenv("CI", raising=False)
     with pytest.raises(pytest.skip.Exception, match="ARIA capture not found"):
         require_capture(tmp_path / "absent.txt")
+    monkeypatch.setenv("PATROLBOT_ARIA_CAPTURE", str(tmp_path / "absent.txt"))
+    with pytest.raises(pytest.skip.Exception, match="absent.txt"):
+        require_capture()
+    for value in ("true", "1"):
+        monkeypatch.setenv("CI", value)
+        with pytest.raises(pytest.fail.Exception, match="ARIA capture not found.*CI requires it"):
+            require_capture()
+    monkeypatch.setenv("CI", "false")
+    with pytest.raises(pytest.skip.Exception):
+        require_capture()
     with pytest.raises(FileNotFoundError):
         load_capture(tmp_path / "absent.txt")
 

@@ -6,25 +6,17 @@ import json
 import logging
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 
 import pytest
+from helpers_emu import free_port
 
 from patrolbot.cli import main
 from patrolbot.params import load_robot_params
 from sim_server.scenario import load_scenario
 from sim_server.server import EmulatorServer
-
-
-def _free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 @pytest.fixture()
@@ -80,7 +72,7 @@ def test_drive_wheels_over_tcp(tcp_emulator, capsys):
 
 def test_unreachable_port_exit_69_fast(capsys):
     t0 = time.monotonic()
-    assert main(["info", f"tcp://127.0.0.1:{_free_port()}"]) == 69
+    assert main(["info", f"tcp://127.0.0.1:{free_port()}"]) == 69
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("patrolbot info: error:") and "refused" in err[0]
     assert time.monotonic() - t0 < 5

@@ -15,6 +15,7 @@ import threading
 import time
 
 import pytest
+from helpers_emu import free_port
 from minimal_client import MinimalClient, odometry_mm, speed_mm_s
 
 from patrolbot.params import load_robot_params
@@ -174,10 +175,7 @@ def test_two_robots_are_independent():
 
 
 def test_consecutive_ports_and_busy_port_is_one_line_error():
-    probe = socket.socket()
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
+    port = free_port()
     params = load_robot_params("patrolbot")
     try:
         srv = EmulatorServer(params, port=port, robots=2).start()

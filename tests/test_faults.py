@@ -6,11 +6,13 @@ drive; link drop and crash run in real time with a few seconds of wall time each
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import socket
 import time
 
 import pytest
+from helpers_emu import start_emulator, tcp_url
 from helpers_faults import Tap
 from minimal_client import MinimalClient
 
@@ -26,14 +28,6 @@ from sim_server.scenario import Faults, load_scenario
 from sim_server.server import EmulatorServer
 
 PARAMS = load_robot_params("patrolbot")
-
-
-def _server(scenario: str = "nominal", overrides: list[str] | None = None, **kw) -> EmulatorServer:
-    return EmulatorServer(PARAMS, load_scenario(scenario, overrides), port=0, **kw).start()
-
-
-def _url(server: EmulatorServer) -> str:
-    return f"tcp://{server.endpoints[0]['tcp']}"
 
 
 # ---- the --fault syntax -----------------------------------------------------------------------
@@ -137,9 +131,9 @@ def test_fig5_meets_the_paper_bar_under_10pct_loss_or_1pct_corruption(scenario, 
 
 
 def test_fragmented_and_delayed_link_loses_nothing():
-    server = _server("nominal", fault_overrides(["fragment=1..7", "latency=10,jitter=3"]))
+    server = start_emulator("nominal", fault_overrides(["fragment=1..7", "latency=10,jitter=3"]))
     try:
-        with Robot(_url(server), connect_timeout_s=5.0) as robot:
+        with Robot(tcp_url(server), connect_timeout_s=5.0) as robot:
             robot.vel(200)
             states = [robot.next_state(timeout=1.0) for _ in range(15)]
             h = robot.health
@@ -154,7 +148,7 @@ def test_fragmented_and_delayed_link_loses_nothing():
 
 
 def test_link_latency_delays_the_sync_reply():
-    server = _server("nominal", ["faults.link_latency_ms=40"])
+    server = start_emulator("nominal", ["faults.link_latency_ms=40"])
     try:
         host, _, port = server.endpoints[0]["tcp"].rpartition(":")
         with socket.create_connection((host, int(port)), timeout=2) as s:
@@ -181,7 +175,7 @@ def _rest_time(fw, t_from: float, timeout: float) -> float | None:
 
 def test_link_drop_the_emulator_watchdog_stops_the_motors_at_2s():
     """A client that stays connected through the drop: only the firmware watchdog can stop it."""
-    server = _server("nominal", ["faults.drop_at_s=0.8", "faults.drop_for_s=3.5"])
+    server = start_emulator("nominal", ["faults.drop_at_s=0.8", "faults.drop_for_s=3.5"])
     try:
         emu = server.robot(0)
         with MinimalClient.endpoint(server.endpoints[0]) as c:
@@ -208,20 +202,28 @@ def test_link_drop_the_emulator_watchdog_stops_the_motors_at_2s():
 
 
 def test_link_drop_loop_stops_within_300ms_never_drives_on_stale_data():
-    sc = load_scenario("nominal", ["faults.drop_at_s=2.5", "faults.drop_for_s=3"])
+    """The drop starts right after the loop's 21st cycle (set from on_cycle), not at a fixed
+    robot time: the cycle count then does not depend on how long connecting and start-up took
+    (it used to: a fresh clone compiling its .pyc files ran 21 cycles before a 2.5 s drop, not 22)."""
     taps: list[Tap] = []
 
     def factory(emu):
-        taps.append(Tap(sc.faults, emu))
+        taps.append(Tap(Faults(), emu))
         return taps[-1]
 
-    server = EmulatorServer(PARAMS, sc, port=0, link_factory=factory).start()
+    def on_cycle(k, state, out):
+        if k == 20:  # the next SIP, ~100 ms from now, is the first one lost
+            taps[0].f = dataclasses.replace(taps[0].f, drop_at_s=0.0, drop_for_s=3.0)
+
+    server = start_emulator(link_factory=factory)
     try:
-        res = run_tracking(_url(server), "fig5", realtime=True, connect_timeout_s=5.0)
+        res = run_tracking(tcp_url(server), "fig5", realtime=True, connect_timeout_s=5.0,
+                           on_cycle=on_cycle)
         tap = taps[0]
         t_drop = tap.events[0][0]
+        assert "drop" in tap.events[0][1]
         assert res.aborted and res.reason.startswith("stale"), res.reason
-        assert 22 <= res.cycles <= 27
+        assert 21 <= res.cycles <= 22  # not one cycle on stale data (22: a SIP already on its way)
         after = [(t - t_drop, c, v) for t, c, v in tap.sent if t >= t_drop]
         vel = [(dt, v) for dt, c, v in after if c == Cmd.VEL]
         # the held command re-sent by the driver is the only motion after the drop, then zero
@@ -237,10 +239,10 @@ def test_link_drop_loop_stops_within_300ms_never_drives_on_stale_data():
 
 
 def test_link_drop_driver_reconnects_with_backoff_and_reports_it(caplog):
-    server = _server("nominal", ["faults.drop_at_s=0.5", "faults.drop_for_s=2.0"])
+    server = start_emulator("nominal", ["faults.drop_at_s=0.5", "faults.drop_for_s=2.0"])
     caplog.set_level(logging.INFO, logger="patrolbot.robot")
     try:
-        robot = Robot(_url(server), auto_reconnect=True, reconnect_initial_s=0.2, reconnect_max_s=1.0,
+        robot = Robot(tcp_url(server), auto_reconnect=True, reconnect_initial_s=0.2, reconnect_max_s=1.0,
                       connect_timeout_s=5.0, lockstep=False)
         robot.connect()
         try:
@@ -267,10 +269,10 @@ def test_link_drop_driver_reconnects_with_backoff_and_reports_it(caplog):
 
 def test_crash_refuses_connections_then_restarts_on_the_same_port_in_power_on_state(caplog):
     caplog.set_level(logging.INFO, logger="patrolbot.robot")
-    server = _server("nominal", ["faults.crash_at_s=1.2", "faults.restart_after_s=1.0"])
+    server = start_emulator("nominal", ["faults.crash_at_s=1.2", "faults.restart_after_s=1.0"])
     try:
         port = int(server.endpoints[0]["tcp"].rpartition(":")[2])
-        robot = Robot(_url(server), auto_reconnect=True, reconnect_initial_s=0.1, reconnect_max_s=0.4,
+        robot = Robot(tcp_url(server), auto_reconnect=True, reconnect_initial_s=0.1, reconnect_max_s=0.4,
                       connect_timeout_s=5.0)
         robot.connect()
         try:
@@ -411,7 +413,7 @@ def test_handshake_survives_a_corrupted_sync_reply_and_the_servers_close():
     server = EmulatorServer(PARAMS, load_scenario("nominal"), port=0, allow_lockstep=True,
                             link_factory=factory).start()
     try:
-        with Robot(_url(server), lockstep=True, connect_timeout_s=10.0) as robot:
+        with Robot(tcp_url(server), lockstep=True, connect_timeout_s=10.0) as robot:
             assert robot.info.lockstep and robot.next_state(timeout=2.0) is not None
         assert links[0].todo == {0: 0, 2: 0} and len(links) == 1
         assert server.endpoint(0).clients_served == 2  # the second connection after the CLOSE
@@ -424,7 +426,7 @@ def test_fig5_with_a_blocked_wheel_aborts_safely_instead_of_winding_up():
     spun at 1.5 m/s after the release (287 x the bar). The loop now stops on a persistent stall."""
     server = EmulatorServer(PARAMS, load_scenario("fault-stall"), port=0, allow_lockstep=True).start()
     try:
-        res = run_tracking(_url(server), "fig5", realtime=False)
+        res = run_tracking(tcp_url(server), "fig5", realtime=False)
         assert res.aborted and res.reason.startswith("wheel stalled (left)"), res.reason
         assert 100 <= res.cycles <= 112  # blocked at 10 s, stall bit 0.5 s later, 5 SIPs of it
         fw = server.robot(0).firmware

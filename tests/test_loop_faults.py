@@ -6,79 +6,24 @@ The emulator runs over real TCP on 127.0.0.1 with a Link that records every comm
 
 from __future__ import annotations
 
-import threading
 import time
 
 import pytest
+from helpers_emu import tcp_url
 
 from controller.laws import make_law
 from controller.loop import LoopConfig, TrackingLoop
 from controller.runner import run_tracking
 from controller.trajectory import load_trajectory
-from patrolbot.params import load_robot_params
-from patrolbot.protocol.commands import Cmd, decode_command
-from patrolbot.protocol.framing import PacketReader
+from patrolbot.protocol.commands import Cmd
 from patrolbot.robot import Robot
-from sim_server.listeners import Link
-from sim_server.scenario import load_scenario
-from sim_server.server import EmulatorServer
-
-
-class Recorder(Link):
-    """Records (time, cmd, value) of every client packet; `mute` drops everything sent to the client."""
-
-    def __init__(self) -> None:
-        self.reader = PacketReader()
-        self.cmds: list[tuple[float, int, int | None]] = []
-        self.mute = False
-        self.muted_at: float | None = None
-        self.last_out: float | None = None
-        self._lock = threading.Lock()
-
-    def inbound(self, data: bytes, now: float) -> bytes:
-        with self._lock:
-            for body in self.reader.feed(data):
-                c = decode_command(body)
-                self.cmds.append((now, c.cmd, c.value))
-        return data
-
-    def outbound(self, data: bytes, now: float) -> bytes:
-        if self.mute:
-            return b""
-        self.last_out = now
-        return data
-
-    def pause(self) -> None:
-        self.muted_at = time.monotonic()
-        self.mute = True
-
-    def after(self, t: float) -> list[tuple[float, int, int | None]]:
-        with self._lock:
-            return [c for c in self.cmds if c[0] >= t]
-
-    def wait_for(self, cmd: int, value: int | None, timeout: float = 2.0) -> bool:
-        """True once the emulator has read (cmd, value); the client's close() returns when the
-        bytes are on the socket, the emulator thread reads them a moment later."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            with self._lock:
-                if any(c[1] == cmd and c[2] == value for c in self.cmds):
-                    return True
-            time.sleep(0.01)
-        return False
 
 
 @pytest.fixture
-def emu():
+def emu(recorded_emulator):
     """(server, recorder, tcp robot string) with lockstep allowed."""
-    rec = Recorder()
-    server = EmulatorServer(load_robot_params("patrolbot"), load_scenario("nominal"), port=0,
-                            allow_lockstep=True, link_factory=lambda e: rec)
-    server.start()
-    try:
-        yield server, rec, f"tcp://{server.endpoints[0]['tcp']}"
-    finally:
-        server.stop()
+    server, rec = recorded_emulator
+    return server, rec, tcp_url(server)
 
 
 NAMES = {Cmd.VEL: "VEL", Cmd.RVEL: "RVEL", Cmd.VEL2: "VEL2", Cmd.ENABLE: "ENABLE", Cmd.CLOSE: "CLOSE",

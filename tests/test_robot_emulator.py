@@ -4,24 +4,16 @@ reconnect after the emulator is stopped and restarted on the same port, link los
 from __future__ import annotations
 
 import math
-import socket
 import time
 
 import pytest
+from helpers_emu import free_port, tcp_url
 
 from patrolbot.errors import LinkError
 from patrolbot.params import load_robot_params
 from patrolbot.robot import Robot
 from sim_server.scenario import load_scenario
 from sim_server.server import EmulatorServer
-
-
-def _free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def _server(port: int = 0, pty: bool = False) -> EmulatorServer:
@@ -37,12 +29,8 @@ def emulator():
     srv.stop()
 
 
-def _url(srv: EmulatorServer) -> str:
-    return "tcp://" + srv.endpoints[0]["tcp"]
-
-
 def test_tcp_real_time_states_and_drive(emulator):
-    with Robot(_url(emulator)) as robot:
+    with Robot(tcp_url(emulator)) as robot:
         info = robot.info
         assert info.robot_id == "emu0001" and info.config is not None and not info.lockstep
         s0 = robot.next_state()
@@ -111,7 +99,7 @@ def test_lockstep_commands_apply_to_the_next_cycle():
 
 
 def test_link_loss_marks_state_stale_then_reconnects_on_same_port():
-    port = _free_port()
+    port = free_port()
     srv = _server(port=port)
     robot = Robot(f"tcp://127.0.0.1:{port}", auto_reconnect=True, reconnect_initial_s=0.1,
                   reconnect_max_s=0.4, link_timeout_s=0.5)
@@ -145,7 +133,7 @@ def test_link_loss_marks_state_stale_then_reconnects_on_same_port():
 
 def test_link_loss_without_auto_reconnect_is_reported():
     srv = _server()
-    robot = Robot(_url(srv), link_timeout_s=0.3)
+    robot = Robot(tcp_url(srv), link_timeout_s=0.3)
     try:
         robot.connect()
         robot.next_state()

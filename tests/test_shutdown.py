@@ -14,72 +14,20 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
+from helpers_emu import CommandRecorder, tcp_url, wait_until
 
 from controller.runner import run_tracking
-from patrolbot.params import load_robot_params
-from patrolbot.protocol.commands import Cmd, decode_command
-from patrolbot.protocol.framing import PacketReader
+from patrolbot.protocol.commands import Cmd
 from patrolbot.telemetry.mcap_log import is_finished
-from sim_server.listeners import Link
-from sim_server.scenario import load_scenario
-from sim_server.server import EmulatorServer
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
 
-class Recorder(Link):
-    def __init__(self) -> None:
-        self.reader = PacketReader()
-        self.cmds: list[tuple[float, int, int | None]] = []
-        self._lock = threading.Lock()
-
-    def inbound(self, data: bytes, now: float) -> bytes:
-        with self._lock:
-            for body in self.reader.feed(data):
-                c = decode_command(body)
-                self.cmds.append((now, c.cmd, c.value))
-        return data
-
-    def first(self, cmd: int, value: int | None = None) -> float | None:
-        with self._lock:
-            return next((t for t, c, v in self.cmds if c == cmd and (value is None or v == value)), None)
-
-    def opened(self) -> bool:
-        """OPEN seen: command 1 after SYNC2 (SYNC1 and OPEN share the number, as do SYNC2 and CLOSE)."""
-        seq = self.seq()
-        try:
-            i = seq.index((Cmd.SYNC2, None))
-        except ValueError:
-            return False
-        return any(c == Cmd.OPEN for c, _ in seq[i + 1:])
-
-    def seq(self) -> list[tuple[int, int | None]]:
-        with self._lock:
-            return [(c, v) for _, c, v in self.cmds]
-
-
-@pytest.fixture
-def emu():
-    rec = Recorder()
-    server = EmulatorServer(load_robot_params("patrolbot"), load_scenario("nominal"), port=0,
-                            allow_lockstep=True, link_factory=lambda e: rec).start()
-    try:
-        yield server, rec
-    finally:
-        server.stop()
-
-
 def _wait(pred, timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.005)
-    return False
+    return wait_until(pred, timeout, step=0.005)
 
 
 def _assert_safe(server, rec, opened: bool) -> None:
@@ -98,10 +46,17 @@ def _assert_safe(server, rec, opened: bool) -> None:
 
 @pytest.mark.parametrize("point, sig", [
     ("sync", signal.SIGINT), ("open", signal.SIGTERM), ("start", signal.SIGTERM), ("mid", signal.SIGINT),
-    ("mid", signal.SIGTERM), ("twice", signal.SIGINT),
+    ("mid", signal.SIGTERM), ("twice", signal.SIGINT), ("handshake", signal.SIGTERM),
+    ("handshake", signal.SIGINT),
 ])
-def test_signal_at_any_point_stops_disables_closes_and_finishes_the_log(emu, tmp_path, point, sig):
-    server, rec = emu
+def test_signal_at_any_point_stops_disables_closes_and_finishes_the_log(recorded_emulator, tmp_path,
+                                                                      point, sig):
+    server, rec = recorded_emulator
+    if point == "handshake":
+        # the server answers nothing for 1.5 s after OPEN, so the signal surely lands inside
+        # Robot.connect() with the server open (the `open` point hits it only sometimes): the
+        # driver used to release the socket there without ENABLE 0 and CLOSE 1
+        rec.hold_after_open_s = 1.5
     log = tmp_path / "run.mcap"
     proc = subprocess.Popen(
         [sys.executable, "-m", "patrolbot", "run", f"tcp://{server.endpoints[0]['tcp']}", "--trajectory",
@@ -112,6 +67,10 @@ def test_signal_at_any_point_stops_disables_closes_and_finishes_the_log(emu, tmp
             assert _wait(lambda: rec.first(Cmd.SYNC0) is not None, 15)
         elif point == "open":  # OPEN sent, CONFIG not yet answered
             assert _wait(rec.opened, 15)
+        elif point == "handshake":
+            assert _wait(rec.opened, 15)
+            time.sleep(0.2)  # the client waits for the CONFIG reply now
+            assert rec.first(Cmd.CLOSE, 1) is None and rec.first(Cmd.ENABLE) is None
         else:
             assert _wait(rec.opened, 15)
             delay = {"start": 0.35, "mid": 2.5, "twice": 2.0}[point]
@@ -137,9 +96,27 @@ def test_signal_at_any_point_stops_disables_closes_and_finishes_the_log(emu, tmp
     else:
         assert _wait(lambda: rec.first(Cmd.CLOSE, 1) is not None, 3.0), rec.seq()[-10:]
         _assert_safe(server, rec, opened=rec.opened())
-    if point not in ("sync", "open"):
+    if point not in ("sync", "open", "handshake"):
         assert log.exists() and is_finished(log)
     assert not log.with_name(log.name + ".active").exists()
+
+
+def test_handshake_timeout_after_open_still_closes(make_emulator):
+    """connect() giving up mid-handshake (here: no reply after OPEN within connect_timeout_s)
+    closes the open server session like close() does."""
+    from patrolbot.errors import UnavailableError
+    from patrolbot.robot import Robot
+
+    rec = CommandRecorder(hold_after_open_s=3.0)
+    server = make_emulator(link_factory=lambda e: rec)
+    robot = Robot(tcp_url(server), connect_timeout_s=0.6)
+    with pytest.raises(UnavailableError, match="handshake did not finish"):
+        robot.connect()
+    assert rec.opened()
+    assert rec.wait_for(Cmd.CLOSE, 1, 3.0), rec.seq()[-10:]
+    seq = rec.seq()
+    assert (Cmd.ENABLE, 0) in seq[:seq.index((Cmd.CLOSE, 1))]
+    assert not robot.connected
 
 
 class FailingSink:
@@ -160,9 +137,9 @@ class FailingSink:
         pass
 
 
-def test_a_failing_telemetry_sink_never_stops_the_run_or_the_log(emu, tmp_path):
+def test_a_failing_telemetry_sink_never_stops_the_run_or_the_log(recorded_emulator, tmp_path):
     """Telemetry is isolated (TelemetryBus): the run completes, the MCAP beside it is finished."""
-    server, rec = emu
+    server, rec = recorded_emulator
     log = tmp_path / "sink.mcap"
     res = run_tracking(f"tcp://{server.endpoints[0]['tcp']}", "circle", realtime=False,
                        sinks=lambda rid: [FailingSink(200)], log_path=log, connect_timeout_s=5.0)
@@ -172,8 +149,9 @@ def test_a_failing_telemetry_sink_never_stops_the_run_or_the_log(emu, tmp_path):
 
 
 @pytest.mark.parametrize("where", ["callback-first", "callback-mid"])
-def test_exception_at_any_point_stops_disables_closes_and_finishes_the_log(emu, tmp_path, where):
-    server, rec = emu
+def test_exception_at_any_point_stops_disables_closes_and_finishes_the_log(recorded_emulator, tmp_path,
+                                                                         where):
+    server, rec = recorded_emulator
     log = tmp_path / "exc.mcap"
 
     def on_cycle(k, st, out):

@@ -8,6 +8,7 @@ import socket
 import time
 
 import pytest
+from helpers_emu import free_port
 
 from patrolbot.errors import LinkError, UnavailableError, UsageError
 from patrolbot.transport import SerialTransport, TcpTransport, parse_robot
@@ -41,18 +42,10 @@ def test_bad_robot_strings_are_usage_errors(bad):
         parse_robot(bad)
 
 
-def _free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 def test_tcp_refused_is_unavailable_fast():
     t0 = time.monotonic()
     with pytest.raises(UnavailableError, match="refused"):
-        TcpTransport("127.0.0.1", _free_port(), connect_timeout=2.0)
+        TcpTransport("127.0.0.1", free_port(), connect_timeout=2.0)
     assert time.monotonic() - t0 < 2.0
 
 
