@@ -15,6 +15,9 @@ import pytest
 from controller.metrics import PAPER_BAR, versus_bar
 from controller.runner import run_tracking
 
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 FIG9 = (0.3, 0.3, 0.0)
 
 

@@ -21,6 +21,9 @@ from patrolbot.protocol.packets import ConfigPacket, StandardSip, decode_server_
 from sim_server.scenario import load_scenario
 from sim_server.server import EmulatorServer
 
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 FAST = 4.0
 TH_DEG = 360.0 / 4096
 

@@ -19,6 +19,9 @@ from patrolbot.params import load_robot_params
 from sim_server.scenario import load_scenario
 from sim_server.server import EmulatorServer
 
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
 

@@ -21,12 +21,14 @@ def _bench(capsys, *argv: str) -> dict:
     return res
 
 
+@pytest.mark.slow
 def test_codec(capsys):
     r = _bench(capsys, "codec", "--quick", "--json")
     assert r["sip_decode_per_s"] > 1000 and r["command_encode_per_s"] > 1000
     assert r["framing_bytes_per_s"] > r["framing_packets_per_s"] * 50
 
 
+@pytest.mark.slow
 def test_lockstep(capsys):
     r = _bench(capsys, "lockstep", "--quick", "--json")
     assert 30.0 <= r["robot_s"] <= 40.0  # fig5 (~30.5 s) + 5 s of settling, in robot time
@@ -39,6 +41,7 @@ def test_lockstep(capsys):
     assert r["speedup"] > 5  # lockstep is not paced by a clock at all
 
 
+@pytest.mark.slow
 def test_loop(capsys):
     r = _bench(capsys, "loop", "--quick", "--json", "--duration", "2")
     for cond in ("idle", "loaded"):
@@ -51,6 +54,7 @@ def test_loop(capsys):
         assert c["period_p99_dev_ms"] < 50 and not c["aborted"]
 
 
+@pytest.mark.slow
 def test_cycle(capsys):
     r = _bench(capsys, "cycle", "--quick", "--json", "--duration", "2")
     assert 0 < r["cpu_ms_p50"] <= r["cpu_ms_p99"] < 100
@@ -63,6 +67,7 @@ def test_cycle(capsys):
     assert conds["none"]["cpu_ms_mean"] < conds["zenoh+mcap"]["cpu_ms_mean"]  # telemetry costs something
 
 
+@pytest.mark.slow
 def test_tracking(capsys):
     r = _bench(capsys, "tracking", "--quick", "--json")
     runs = {(x["condition"], x["controller"]): x for x in r["runs"]}
@@ -73,6 +78,7 @@ def test_tracking(capsys):
     assert runs[("nominal", "smc-paper")]["metrics"]["max_xe_m"] > 0.5  # the literal law diverges
 
 
+@pytest.mark.slow
 def test_fleet(capsys):
     r = _bench(capsys, "fleet", "--quick", "--json", "--sizes", "1,2", "--duration", "1.5")
     assert [row["robots"] for row in r["per_n"]] == [1, 2]
@@ -83,6 +89,7 @@ def test_fleet(capsys):
     assert r["max_robots_no_miss"] in (0, 1, 2)
 
 
+@pytest.mark.slow
 def test_tables_without_json(capsys):
     assert main(["bench", "codec", "--quick"]) == 0
     out = capsys.readouterr().out

@@ -35,6 +35,7 @@ def tcp_emulator():
     srv.stop()
 
 
+@pytest.mark.slow
 def test_info_json_shape_sim(capsys):
     assert main(["info", "sim://", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -44,6 +45,7 @@ def test_info_json_shape_sim(capsys):
     assert out["battery_v"] > 10 and out["params"]["vel2_divisor"] == 20
 
 
+@pytest.mark.slow
 def test_info_human_over_pty(pty_emulator, capsys):
     path = pty_emulator.endpoints[0]["pty"]
     assert main(["info", path]) == 0
@@ -51,6 +53,7 @@ def test_info_human_over_pty(pty_emulator, capsys):
     assert "PatrolBot / Pioneer / patrolbot-sh" in text and "battery" in text and "EMU0001" in text
 
 
+@pytest.mark.slow
 def test_drive_json_shape_sim(capsys):
     assert main(["drive", "sim://", "--vel", "400", "--duration", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -62,6 +65,7 @@ def test_drive_json_shape_sim(capsys):
     assert out["stopped"] is True and out["accepted"] is True
 
 
+@pytest.mark.slow
 def test_drive_wheels_over_tcp(tcp_emulator, capsys):
     url = "tcp://" + tcp_emulator.endpoints[0]["tcp"]
     assert main(["drive", url, "--wheels", "200,400", "--duration", "0.5", "--json"]) == 0
@@ -95,6 +99,7 @@ def test_usage_errors_exit_2(argv, capsys):
     assert capsys.readouterr().err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_sigint_during_drive_stops_the_robot(tcp_emulator, caplog):
     """A real `patrolbot drive` process: SIGINT -> VEL 0, ENABLE 0, CLOSE; exit 130; robot at rest."""
     url = "tcp://" + tcp_emulator.endpoints[0]["tcp"]

@@ -159,6 +159,7 @@ def test_ansi_mode_restores_terminal_and_plain_has_no_escapes():
 
 # ---- real Zenoh -----------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_live_publisher_shown_and_refresh_rate(hub):
     port, conf = hub
     pub = Publisher("emu0001", conf)
@@ -214,6 +215,7 @@ def test_robots_appear_and_disappear_with_liveliness(hub):
         hub_session.close()
 
 
+@pytest.mark.slow
 def test_dashboard_on_a_replay_with_prefix(hub, tmp_path):
     port, conf = hub
     log = tmp_path / "run.mcap"
@@ -248,6 +250,7 @@ def test_dashboard_on_a_replay_with_prefix(hub, tmp_path):
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
 
+@pytest.mark.slow
 def test_cli_plain_frames_subprocess(hub):
     port, conf = hub
     pub = Publisher("emu0003", conf)
@@ -272,6 +275,7 @@ def test_cli_plain_frames_subprocess(hub):
         pub.close()
 
 
+@pytest.mark.slow
 def test_cli_bad_arguments_one_line():
     for argv, needle in ((["--rate", "0"], "--rate"), (["--no-zenoh"], "--no-zenoh"),
                          (["--robot", "Bad Id!"], "--robot"), (["--prefix", "a/b"], "--prefix"),
@@ -287,6 +291,7 @@ def test_cli_bad_arguments_one_line():
     assert p.returncode == 69 and len(p.stderr.strip().splitlines()) == 1, p.stderr
 
 
+@pytest.mark.slow
 def test_ctrl_c_restores_the_terminal(hub):
     port, _ = hub
     master, slave = pty.openpty()
@@ -325,6 +330,7 @@ def test_ctrl_c_restores_the_terminal(hub):
     assert LEAVE_ALT.encode() in tail and b"Traceback" not in buf
 
 
+@pytest.mark.slow
 def test_run_dashboard_stops_on_event():
     stop = threading.Event()
     threading.Timer(0.3, stop.set).start()

@@ -43,6 +43,7 @@ def test_virtual_clock_modes():
         VirtualClock(0.0, speed=0)
 
 
+@pytest.mark.slow
 def test_one_sip_per_step_and_100_ms_virtual_per_step(server):
     with MinimalClient.endpoint(server.endpoints[0]) as c:
         c.connect()
@@ -60,6 +61,7 @@ def test_one_sip_per_step_and_100_ms_virtual_per_step(server):
         assert not [p for p in c.collect(0.25) if isinstance(p, StandardSip)]  # exactly n, no more
 
 
+@pytest.mark.slow
 def test_300_steps_drive_fast_and_deterministically():
     def run() -> tuple[list[bytes], float]:
         srv = make()
@@ -89,6 +91,7 @@ def test_300_steps_drive_fast_and_deterministically():
     assert strip == [(s.x, s.y, s.th, s.left_vel, s.right_vel) for s in sips2]  # same seed, same run
 
 
+@pytest.mark.slow
 def test_watchdog_counts_virtual_time(server):
     with MinimalClient.endpoint(server.endpoints[0]) as c:
         c.connect()
@@ -118,6 +121,7 @@ def test_encoder_stream_follows_each_stepped_sip(server):
         assert kinds == [StandardSip, EncoderPacket] * 3
 
 
+@pytest.mark.slow
 def test_stock_client_on_a_lockstep_server_gets_real_time(server):
     with MinimalClient.endpoint(server.endpoints[0]) as c:
         c.connect(enable=False)
@@ -129,6 +133,7 @@ def test_stock_client_on_a_lockstep_server_gets_real_time(server):
         assert 3 <= len(sips) <= 7
 
 
+@pytest.mark.slow
 def test_lockstep_refused_unless_allowed_and_close_ends_it():
     srv = make(allow=False)
     try:
@@ -155,6 +160,7 @@ def test_lockstep_refused_unless_allowed_and_close_ends_it():
         srv.stop()
 
 
+@pytest.mark.slow
 def test_scaled_speed_runs_virtual_time_faster():
     srv = make(allow=False, speed=5.0)
     try:

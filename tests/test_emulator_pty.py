@@ -35,6 +35,7 @@ def test_pty_endpoint_is_a_serial_port(pty_server):
         assert port.read(6) == bytes.fromhex("fafb03000000")
 
 
+@pytest.mark.slow
 def test_pty_drive_close_and_resync_on_the_same_port(pty_server):
     path = pty_server.endpoints[0]["pty"]
     with MinimalClient.serial(path) as c:
@@ -54,6 +55,7 @@ def test_pty_drive_close_and_resync_on_the_same_port(pty_server):
     assert pty_server.robot(0).session.synced
 
 
+@pytest.mark.slow
 def test_pty_new_client_recovers_a_server_left_open(pty_server):
     path = pty_server.endpoints[0]["pty"]
     c = MinimalClient.serial(path)
@@ -66,6 +68,7 @@ def test_pty_new_client_recovers_a_server_left_open(pty_server):
         assert isinstance(c2.sip(), StandardSip)
 
 
+@pytest.mark.slow
 def test_pty_survives_1_mb_of_random_bytes(pty_server):
     path = pty_server.endpoints[0]["pty"]
     junk = random.Random(3).randbytes(1 << 20)

@@ -64,6 +64,7 @@ def test_1_mb_of_random_bytes_then_a_good_client(server):
     assert st.bytes_in >= len(junk) and st.dropped_bytes > len(junk) // 2
 
 
+@pytest.mark.slow
 def test_random_bytes_while_the_sender_stays_connected(server):
     s = socket.create_connection(addr(server), timeout=5)
     try:
@@ -74,6 +75,7 @@ def test_random_bytes_while_the_sender_stays_connected(server):
         s.close()
 
 
+@pytest.mark.slow
 def test_half_open_socket_does_not_lock_the_robot_out(server):
     silent = socket.create_connection(addr(server), timeout=5)  # never sends, never closes
     try:
@@ -95,6 +97,7 @@ def test_client_vanishing_mid_packet(server):
     good_client_works(server)
 
 
+@pytest.mark.slow
 def test_garbage_inside_an_open_session_does_not_stall_commands(server):
     with MinimalClient.endpoint(server.endpoints[0]) as c:
         c.connect()
@@ -105,6 +108,7 @@ def test_garbage_inside_an_open_session_does_not_stall_commands(server):
         assert c.latest_sip().left_vel > 0  # the VEL got through
 
 
+@pytest.mark.slow
 def test_every_command_number_with_odd_arguments(server):
     rng = random.Random(2)
     with MinimalClient.endpoint(server.endpoints[0]) as c:
@@ -126,6 +130,7 @@ def test_every_command_number_with_odd_arguments(server):
     good_client_works(server)
 
 
+@pytest.mark.slow
 def test_a_client_that_never_reads(server):
     s = socket.create_connection(addr(server), timeout=5)
     s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
@@ -180,6 +185,7 @@ class RecordingLink(Link):
         self.resets += 1
 
 
+@pytest.mark.slow
 def test_link_hook_sees_every_byte_both_ways():
     links: list[RecordingLink] = []
 

@@ -39,6 +39,7 @@ def server():
     srv.stop()
 
 
+@pytest.mark.slow
 def test_handshake_identity_config_and_sip_stream(server):
     (ep,) = server.endpoints
     assert ep["robot"] == "emu0001" and ep["tcp"].startswith("127.0.0.1:")
@@ -60,6 +61,7 @@ def test_handshake_identity_config_and_sip_stream(server):
         assert all(abs(d - 100_000) < 1000 for d in dts), dts
 
 
+@pytest.mark.slow
 def test_vel_300_for_3_s_gives_about_900_mm(server):
     with MinimalClient.endpoint(server.endpoints[0]) as c:
         c.connect()
@@ -76,6 +78,7 @@ def test_vel_300_for_3_s_gives_about_900_mm(server):
         c.disconnect()
 
 
+@pytest.mark.slow
 def test_vel2_200_400_turns_left(server):
     with MinimalClient.endpoint(server.endpoints[0]) as c:
         c.connect()
@@ -94,6 +97,7 @@ def test_vel2_200_400_turns_left(server):
         assert y > 0  # the path curves to the left
 
 
+@pytest.mark.slow
 def test_close_then_reconnect_and_pose_persists(server):
     with MinimalClient.endpoint(server.endpoints[0]) as c:
         c.connect()
@@ -117,6 +121,7 @@ def test_close_then_reconnect_and_pose_persists(server):
     assert server.robot(0).stats.sessions == 2
 
 
+@pytest.mark.slow
 def test_eof_without_close_frees_the_robot(server):
     ep = server.endpoints[0]
     c = MinimalClient.endpoint(ep)
@@ -129,6 +134,7 @@ def test_eof_without_close_frees_the_robot(server):
         assert not c2.latest_sip().motors_enabled
 
 
+@pytest.mark.slow
 def test_watchdog_stops_the_robot_and_resumes():
     srv = make_server()
     try:
@@ -150,6 +156,7 @@ def test_watchdog_stops_the_robot_and_resumes():
         srv.stop()
 
 
+@pytest.mark.slow
 def test_two_robots_are_independent():
     srv = make_server(robots=2)
     try:
@@ -218,6 +225,7 @@ def _ready_lines(proc: subprocess.Popen, n: int, timeout: float = 15.0) -> list[
     return lines
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_cli_json_ready_lines_and_clean_exit(sig):
     proc = _spawn("--json", "--port", "0", "--robots", "2", "--set", "robot.firmware.watchdog_ms=1000")
@@ -235,6 +243,7 @@ def test_cli_json_ready_lines_and_clean_exit(sig):
             proc.wait(5)
 
 
+@pytest.mark.slow
 def test_cli_bad_scenario_and_busy_port():
     r = subprocess.run([sys.executable, "-m", "patrolbot", "sim", "--scenario", "no-such"],
                        capture_output=True, text=True, timeout=30)

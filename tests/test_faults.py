@@ -110,6 +110,7 @@ def test_latency_keeps_order_and_fragments_are_bounded():
 
 # ---- fig5 under loss and corruption (lockstep, real sockets) -----------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario, counter", [("fault-loss", "lost_packets"),
                                                ("fault-corrupt", "corrupted_packets")])
 def test_fig5_meets_the_paper_bar_under_10pct_loss_or_1pct_corruption(scenario, counter):
@@ -130,6 +131,7 @@ def test_fig5_meets_the_paper_bar_under_10pct_loss_or_1pct_corruption(scenario, 
         assert seen["robot"].health.checksum_errors + seen["robot"].health.dropped_bytes > 0
 
 
+@pytest.mark.slow
 def test_fragmented_and_delayed_link_loses_nothing():
     server = start_emulator("nominal", fault_overrides(["fragment=1..7", "latency=10,jitter=3"]))
     try:
@@ -173,6 +175,7 @@ def _rest_time(fw, t_from: float, timeout: float) -> float | None:
     return None
 
 
+@pytest.mark.slow
 def test_link_drop_the_emulator_watchdog_stops_the_motors_at_2s():
     """A client that stays connected through the drop: only the firmware watchdog can stop it."""
     server = start_emulator("nominal", ["faults.drop_at_s=0.8", "faults.drop_for_s=3.5"])
@@ -201,6 +204,7 @@ def test_link_drop_the_emulator_watchdog_stops_the_motors_at_2s():
         server.stop()
 
 
+@pytest.mark.slow
 def test_link_drop_loop_stops_within_300ms_never_drives_on_stale_data():
     """The drop starts right after the loop's 21st cycle (set from on_cycle), not at a fixed
     robot time: the cycle count then does not depend on how long connecting and start-up took
@@ -238,6 +242,7 @@ def test_link_drop_loop_stops_within_300ms_never_drives_on_stale_data():
         server.stop()
 
 
+@pytest.mark.slow
 def test_link_drop_driver_reconnects_with_backoff_and_reports_it(caplog):
     server = start_emulator("nominal", ["faults.drop_at_s=0.5", "faults.drop_for_s=2.0"])
     caplog.set_level(logging.INFO, logger="patrolbot.robot")
@@ -267,6 +272,7 @@ def test_link_drop_driver_reconnects_with_backoff_and_reports_it(caplog):
 
 # ---- crash and restart ------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_crash_refuses_connections_then_restarts_on_the_same_port_in_power_on_state(caplog):
     caplog.set_level(logging.INFO, logger="patrolbot.robot")
     server = start_emulator("nominal", ["faults.crash_at_s=1.2", "faults.restart_after_s=1.0"])
@@ -306,6 +312,7 @@ def test_crash_refuses_connections_then_restarts_on_the_same_port_in_power_on_st
 
 # ---- plant faults -----------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_wheel_stall_sets_the_stall_bit_and_pivots_on_the_blocked_wheel():
     with Robot("sim://fault-stall", sim_overrides=["faults.stall_at_s=1.0", "faults.stall_for_s=2.0"],
                connect_timeout_s=5.0) as robot:
@@ -320,12 +327,14 @@ def test_wheel_stall_sets_the_stall_bit_and_pivots_on_the_blocked_wheel():
     assert after and not any(s.stall_left for s in after)
 
 
+@pytest.mark.slow
 def test_low_battery_is_reported_in_the_sip():
     with Robot("sim://fault-battery", connect_timeout_s=5.0) as robot:
         st = robot.next_state(timeout=2.0)
     assert 11.0 < st.battery_v < 11.5 and st.state_of_charge is not None and st.state_of_charge < 50
 
 
+@pytest.mark.slow
 def test_estop_fault_file_aborts_a_run_safely():
     res = run_tracking("sim://fault-estop", "fig5")
     assert res.aborted and "e-stop" in res.reason and 95 <= res.cycles <= 110
@@ -400,6 +409,7 @@ class CorruptSyncReplies(FaultLink):
         return b"".join(out)
 
 
+@pytest.mark.slow
 def test_handshake_survives_a_corrupted_sync_reply_and_the_servers_close():
     """After 4 misses the client sends OPEN to dislodge a synced server (as ARIA); the SIPs that
     follow look like a stale session, so it CLOSEs, and a TCP server then ends the connection.
@@ -421,6 +431,7 @@ def test_handshake_survives_a_corrupted_sync_reply_and_the_servers_close():
         server.stop()
 
 
+@pytest.mark.slow
 def test_fig5_with_a_blocked_wheel_aborts_safely_instead_of_winding_up():
     """Found by the fault matrix: driving on with a blocked wheel, the law wound up and the robot
     spun at 1.5 m/s after the release (287 x the bar). The loop now stops on a persistent stall."""

@@ -52,6 +52,7 @@ def listening(pid: int) -> list[tuple[str, int]]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/net/tcp").exists(), reason="needs Linux /proc")
 def test_sim_listens_on_loopback_only_by_default():
     proc = subprocess.Popen([sys.executable, "-m", "patrolbot", "sim", "--port", "0", "--robots", "3",

@@ -8,6 +8,7 @@ same checks for as long as you like.
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -85,6 +86,7 @@ def _delivered_bytes(reader_owner, attr: str, hook: str):
     return seen
 
 
+@pytest.mark.slow
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.data(), st.booleans(), st.booleans())
 def test_client_session_against_the_emulator_over_a_damaging_link(data, lockstep, serial):

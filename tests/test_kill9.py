@@ -15,11 +15,16 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from patrolbot.cli import main
 from patrolbot.params import load_robot_params
 from patrolbot.telemetry.mcap_log import iter_log
 from sim_server.scenario import load_scenario
 from sim_server.server import EmulatorServer
+
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 LOST_BAR_S = 5.0

@@ -7,6 +7,9 @@ import pytest
 
 from controller.runner import run_tracking
 
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 
 @pytest.mark.parametrize("scenario", ["latency", "slip"])
 def test_same_run_twice_gives_identical_metrics(scenario):

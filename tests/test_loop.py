@@ -104,6 +104,7 @@ def _validate(stream: str, payload: dict) -> None:
     jsonschema.validate(json.loads(rec.data), schema(rec.schema_name))
 
 
+@pytest.mark.slow
 def test_adapters_produce_schema_valid_records():
     from patrolbot.robot import Robot
 

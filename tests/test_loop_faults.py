@@ -18,6 +18,9 @@ from controller.trajectory import load_trajectory
 from patrolbot.protocol.commands import Cmd
 from patrolbot.robot import Robot
 
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture
 def emu(recorded_emulator):

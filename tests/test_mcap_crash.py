@@ -9,8 +9,13 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from patrolbot.cli import main
 from patrolbot.telemetry.mcap_log import is_finished, read_log
+
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
 
 CHILD = r"""
 import sys, time

@@ -46,6 +46,7 @@ def test_logger_writes_active_then_renames(tmp_path):
     assert sum(1 for _ in read_log(tmp_path / "run.mcap")) == n
 
 
+@pytest.mark.slow
 def test_every_message_validates_and_chunks_are_small(tmp_path):
     lg, bus, n = write_log(tmp_path / "run.mcap", n_cycles=600)
     bus.close()
@@ -133,6 +134,7 @@ def test_recover_of_finished_file_loses_nothing(tmp_path):
     assert res.finished and not res.data_lost and res.messages_kept == n
 
 
+@pytest.mark.slow
 def test_cli_log_info_and_recover(tmp_path, capsys):
     cut, n = truncated_copy(tmp_path, 0.7)
     assert main(["log", "info", str(tmp_path / "full.mcap")]) == 0

@@ -353,6 +353,7 @@ def sips(draw: st.DrawFn) -> StandardSip:
     )  # fmt: skip
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None)
 @given(sips())
 def test_sip_round_trip(sip: StandardSip) -> None:
@@ -369,6 +370,7 @@ def configs(draw: st.DrawFn) -> ConfigPacket:
     return ConfigPacket(**{name: draw(CONFIG_STRATEGIES[code]) for name, code in CONFIG_FIELDS})
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None)
 @given(configs())
 def test_config_round_trip(cfg: ConfigPacket) -> None:

@@ -41,6 +41,7 @@ def zenoh_pair():
     listener.close()
 
 
+@pytest.mark.slow
 def test_replay_reproduces_messages_in_order_and_skips_commands(tmp_path, zenoh_pair):
     viewer, ep = zenoh_pair
     logged = make_log(tmp_path / "run.mcap")
@@ -56,6 +57,7 @@ def test_replay_reproduces_messages_in_order_and_skips_commands(tmp_path, zenoh_
     assert not any("/cmd/" in k for k in got.keys())
 
 
+@pytest.mark.slow
 def test_cli_replay_prefix_rate_and_timing(tmp_path, zenoh_pair, capsys):
     viewer, ep = zenoh_pair
     logged = make_log(tmp_path / "run.mcap", cycles=50, dt_ns=20_000_000)  # spans 0.98 s

@@ -100,6 +100,7 @@ def png_size(path: Path) -> tuple[int, int]:
     return struct.unpack(">II", data[16:24])
 
 
+@pytest.mark.slow
 def test_metrics_equal_the_runs_exactly(synth, tmp_path):
     path, expected = synth
     res = make_report(path, tmp_path / "out")
@@ -116,6 +117,7 @@ def test_metrics_equal_the_runs_exactly(synth, tmp_path):
     assert res["metrics"]["max_xe_m"] >= 0.15
 
 
+@pytest.mark.slow
 def test_pngs_valid_and_non_trivial(synth, tmp_path):
     path, _ = synth
     res = make_report(path, tmp_path / "figs")
@@ -127,6 +129,7 @@ def test_pngs_valid_and_non_trivial(synth, tmp_path):
         assert p.stat().st_size > 15_000, f"{p.name} looks empty ({p.stat().st_size} bytes)"
 
 
+@pytest.mark.slow
 def test_plots_differ_with_data(tmp_path):
     # an empty-of-data plot is small: a real trajectory must produce a much busier image
     a = tmp_path / "a.mcap"
@@ -158,6 +161,7 @@ def test_pair_index_by_stamp_and_fallback():
     assert pair_index(np.array([11, 21, 31, 41]), ref).tolist() == [0, 1, 2, -1]
 
 
+@pytest.mark.slow
 def test_unfinished_active_file(tmp_path):
     path = tmp_path / "crash.mcap"
     expected = synth_run(path, seconds=10.0, finish=False)
@@ -176,6 +180,7 @@ def test_unfinished_active_file(tmp_path):
     assert res2["finished"] is True
 
 
+@pytest.mark.slow
 def test_default_out_dir_next_to_log(synth, tmp_path):
     path, _ = synth
     copy = tmp_path / "mine.mcap"
@@ -211,6 +216,7 @@ def test_logged_result_cross_check(tmp_path):
     assert list(ko["cross_check"]["diffs"]) == ["metrics.rms_xe_m"]
 
 
+@pytest.mark.slow
 def test_cli_json_and_lines(synth, tmp_path, capsys):
     path, expected = synth
     assert cli_main(["report", str(path), "--out", str(tmp_path / "c"), "--json"]) == 0
@@ -246,6 +252,7 @@ def test_bad_inputs_one_line_errors(tmp_path, capsys):
         load_run(ok, robot="zz")
 
 
+@pytest.mark.slow
 def test_subprocess_headless(synth, tmp_path):
     # a real process with no display: Agg is forced, nothing tries to open a window
     path, expected = synth

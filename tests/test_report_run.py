@@ -34,6 +34,7 @@ def run_log(tmp_path_factory) -> tuple[Path, dict]:
     return log, json.loads(p.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_report_json_equals_run_json_exactly(run_log, tmp_path):
     log, ran = run_log
     assert log.exists()
@@ -56,6 +57,7 @@ def test_report_json_equals_run_json_exactly(run_log, tmp_path):
     assert len(rep["plots"]) == 4 and all(Path(f).stat().st_size > 15_000 for f in rep["plots"])
 
 
+@pytest.mark.slow
 def test_report_via_make_report_on_recovered_copy(run_log, tmp_path):
     from patrolbot.telemetry.recover import recover
     from patrolbot.telemetry.report import make_report
@@ -66,6 +68,7 @@ def test_report_via_make_report_on_recovered_copy(run_log, tmp_path):
     assert res["metrics"] == ran["metrics"] and res["truth_metrics"] == ran["truth_metrics"]
 
 
+@pytest.mark.slow
 def test_report_on_a_truncated_copy(run_log, tmp_path):
     """A run killed mid-way leaves an unfinished file: the report reads its prefix and says so."""
     from patrolbot.telemetry.report import make_report

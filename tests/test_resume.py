@@ -54,6 +54,7 @@ def resumed():
     return _run_with_drop(resume_s=5.0)
 
 
+@pytest.mark.slow
 def test_link_drop_with_resume_stops_at_once_reconnects_and_finishes_the_trajectory(resumed):
     ref = _short_arc()
     res, tap, fw = resumed
@@ -88,6 +89,7 @@ def test_link_drop_with_resume_stops_at_once_reconnects_and_finishes_the_traject
     assert abs(res.trace["vd"][i]) < 0.05  # the reference eases back up from rest
 
 
+@pytest.mark.slow
 def test_link_drop_with_resume_ends_on_the_reference(resumed):
     # needs the driver to keep the motion made during the outage (same firmware run, clock moved on)
     res, tap, fw = resumed
@@ -96,6 +98,7 @@ def test_link_drop_with_resume_ends_on_the_reference(resumed):
     assert abs(res.trace["the"][-1]) < 0.05
 
 
+@pytest.mark.slow
 def test_link_drop_without_resume_aborts_as_before():
     res, tap, fw = _run_with_drop(resume_s=0.0)
     assert res.aborted and res.reason.startswith("stale"), res.reason

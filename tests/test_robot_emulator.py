@@ -15,6 +15,9 @@ from patrolbot.robot import Robot
 from sim_server.scenario import load_scenario
 from sim_server.server import EmulatorServer
 
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 
 def _server(port: int = 0, pty: bool = False) -> EmulatorServer:
     srv = EmulatorServer(load_robot_params("patrolbot"), load_scenario("nominal"), host="127.0.0.1",

@@ -127,6 +127,7 @@ def server(capture_b):
     srv.close()
 
 
+@pytest.mark.slow
 def test_connect_to_capture_replies_and_state_once_per_sip(server):
     with Robot(server.url, encoder=False) as robot:
         info = robot.info
@@ -145,6 +146,7 @@ def test_connect_to_capture_replies_and_state_once_per_sip(server):
     assert cmds[-3:] == [(cs.RVEL, 0), (cs.ENABLE, 0), (cs.CLOSE, 1)]
 
 
+@pytest.mark.slow
 def test_vel2_sign_and_packing_on_the_wire(server):
     with Robot(server.url, encoder=False) as robot:
         robot.next_state()
@@ -163,6 +165,7 @@ def test_vel2_sign_and_packing_on_the_wire(server):
         assert bytes.fromhex("fafb06201bf6091624") in bytes(server.raw[n:])  # capture D2
 
 
+@pytest.mark.slow
 def test_limits_clip_with_warning_and_held_resend(server, caplog):
     with Robot(server.url, encoder=False) as robot, caplog.at_level(logging.WARNING, "patrolbot.robot"):
         robot.next_state()
@@ -178,6 +181,7 @@ def test_limits_clip_with_warning_and_held_resend(server, caplog):
         assert any("clipped to 1000" in r.getMessage() for r in caplog.records)
 
 
+@pytest.mark.slow
 def test_motion_refused_while_motors_disabled(server, caplog):
     with Robot(server.url, encoder=False, enable_motors=False) as robot, \
             caplog.at_level(logging.WARNING, "patrolbot.robot"):
@@ -191,6 +195,7 @@ def test_motion_refused_while_motors_disabled(server, caplog):
         assert robot.vel(200) is True
 
 
+@pytest.mark.slow
 def test_stale_open_server_is_closed_then_synced(capture_b):
     srv = ScriptedServer(*capture_b, stale_sips=True)
     try:
@@ -219,6 +224,7 @@ def test_unknown_subclass_is_config_error_with_clean_close(capture_b):
         srv.close()
 
 
+@pytest.mark.slow
 def test_commands_while_disconnected_raise_and_are_not_queued(server):
     robot = Robot(server.url, encoder=False)
     with pytest.raises(LinkError):
@@ -235,6 +241,7 @@ def test_commands_while_disconnected_raise_and_are_not_queued(server):
     assert len(server.received) == n
 
 
+@pytest.mark.slow
 def test_silent_tcp_peer_fails_within_bound():
     lsock = socket.socket()
     lsock.bind(("127.0.0.1", 0))
@@ -250,6 +257,7 @@ def test_silent_tcp_peer_fails_within_bound():
         lsock.close()
 
 
+@pytest.mark.slow
 def test_sip_core_only_server_still_delivers_states(capture_b):
     """A SIP without extension fields and no CONFIG reply: params limits, DiffConv omega."""
     sync2, _, _ = capture_b

@@ -19,6 +19,9 @@ from patrolbot.cli import main as cli_main
 from patrolbot.telemetry.mcap_log import is_finished, log_info
 from patrolbot.telemetry.report import load_run
 
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 SHORT = """kind: spline
 label: "short test path"

@@ -24,6 +24,9 @@ from helpers_serve import (
 from patrolbot.paths import bundled_dir
 from patrolbot.protocol.commands import Cmd
 
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 SECURED = str(bundled_dir() / "zenoh" / "secured.json5")
 USERS = bundled_dir() / "zenoh" / "users.txt"
 CMD = f"patrolbot/{RID}/cmd"

@@ -30,6 +30,9 @@ from helpers_serve import (
 
 from patrolbot.protocol.commands import Cmd
 
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 STATE_STREAMS = ("state/pose", "state/odom", "state/wheels", "state/battery", "state/sip", "state/link",
                  "state/tf")
 CMD = f"patrolbot/{RID}/cmd"

@@ -17,6 +17,9 @@ from patrolbot.protocol.commands import Cmd
 from patrolbot.sdnotify import Notifier
 from patrolbot.telemetry.mcap_log import is_finished, iter_log
 
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 CMD = f"patrolbot/{RID}/cmd"
 
 

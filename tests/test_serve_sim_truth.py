@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 import zenoh
 from helpers_serve import Collector, client, endpoint, free_port, loopback_conf, wait_until
 
@@ -27,6 +28,7 @@ def test_off_unless_a_zenoh_flag_asks():
     assert _truth_session(parse(["sim", "--no-zenoh", "--zenoh-listen", "tcp/127.0.0.1:1"])) is None
 
 
+@pytest.mark.slow
 def test_sim_publishes_truth_at_the_sip_rate_while_driven():
     ep = endpoint(free_port())
     proc = subprocess.Popen([sys.executable, "-m", "patrolbot", "sim", "--port", "0", "--robots", "2",
@@ -67,6 +69,7 @@ def test_sim_publishes_truth_at_the_sip_rate_while_driven():
             sess.close()
 
 
+@pytest.mark.slow
 def test_lockstep_samples_only_when_the_clock_moved():
     server = EmulatorServer(load_robot_params("patrolbot"), load_scenario("nominal"), port=0,
                             allow_lockstep=True).start()

@@ -23,6 +23,9 @@ from controller.runner import run_tracking
 from patrolbot.protocol.commands import Cmd
 from patrolbot.telemetry.mcap_log import is_finished
 
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
 

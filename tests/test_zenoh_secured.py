@@ -15,6 +15,9 @@ from patrolbot.telemetry import records as r
 from patrolbot.telemetry.bus import TelemetryBus
 from patrolbot.telemetry.zenoh_sink import ZenohSink
 
+# real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
+pytestmark = pytest.mark.slow
+
 SECURED = str(bundled_dir() / "zenoh" / "secured.json5")
 USERS = bundled_dir() / "zenoh" / "users.txt"
 T0 = 1_765_000_000_000_000_000

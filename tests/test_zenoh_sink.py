@@ -34,6 +34,7 @@ def pair():
     yield robot_conf, ep
 
 
+@pytest.mark.slow
 def test_subscriber_gets_the_mcap_bytes_with_schema_encoding(tmp_path, pair):
     robot_conf, ep = pair
     sink = ZenohSink(robot_conf, "emu0001", "driver")
@@ -70,6 +71,7 @@ def test_subscriber_gets_the_mcap_bytes_with_schema_encoding(tmp_path, pair):
         viewer.close()
 
 
+@pytest.mark.slow
 def test_info_queryable_and_liveliness(pair):
     robot_conf, ep = pair
     viewer = zenoh.open(loopback_conf(connect=[ep]))
@@ -99,6 +101,7 @@ def test_info_queryable_and_liveliness(pair):
         sink.close()
 
 
+@pytest.mark.slow
 def test_token_dropped_when_session_dies(pair):
     robot_conf, ep = pair
     viewer = zenoh.open(loopback_conf(connect=[ep]))
@@ -117,6 +120,7 @@ def test_token_dropped_when_session_dies(pair):
         viewer.close()
 
 
+@pytest.mark.slow
 def test_unreachable_router_never_blocks_publish(caplog):
     dead = endpoint(free_port())
     # a peer pointed at nothing: the open returns and keeps retrying in the background
@@ -206,6 +210,7 @@ def test_config_building_and_flags(tmp_path, monkeypatch):
         zenoh_config(tmp_path / "missing.yaml")
 
 
+@pytest.mark.slow
 def test_write_from_many_threads(pair):
     robot_conf, ep = pair
     viewer = zenoh.open(loopback_conf(connect=[ep]))
