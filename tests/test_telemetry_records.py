@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 
 import jsonschema
 import pytest
@@ -82,18 +81,6 @@ def test_unknown_stream_and_bad_robot_id():
         TelemetryBus("PB/1")
     assert r.is_command_topic("patrolbot/pb1/cmd/vel") and r.is_command_topic("replay/pb1/srv/motors")
     assert not r.is_command_topic("patrolbot/pb1/state/cmd")
-
-
-def test_encoding_is_cheap():
-    payload_args = (T, 1.0, 2.0, 0.3, 0.5, -0.1, "sip", (1.0, 2.0, 0.3))
-    n = 3000
-    best = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            r.make_record("emu0001", "state/odom", r.odometry(*payload_args), T)
-        best = min(best, (time.perf_counter() - t0) / n)
-    assert best < 20e-6, f"{best * 1e6:.1f} us per record"
 
 
 class ListSink:

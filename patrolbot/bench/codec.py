@@ -2,7 +2,9 @@
 
 sip_decode: `StandardSip.decode` of a full emulator-style SIP body (all extension fields).
 command_encode: `encode_command(VEL, n)` (framed, checksum). framing: `PacketReader.feed` of a
-stream of framed SIPs in 4 KiB reads, in bytes/s and packets/s.
+stream of framed SIPs in 4 KiB reads, in bytes/s and packets/s. record_encode: one telemetry
+record (`make_record` of a state/odom payload: the JSON bytes that go to Zenoh and MCAP alike;
+the loop encodes about 12 per cycle).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from patrolbot.protocol.commands import Cmd, encode_command
 from patrolbot.protocol.framing import PacketReader, encode_packet
 from patrolbot.protocol.packets import StandardSip
 
+from ..telemetry import records
 from .common import md_table
 
 SAMPLE_SIP = StandardSip(
@@ -56,9 +59,14 @@ def run(quick: bool = False, seconds: float | None = None, **_: Any) -> dict[str
             r.feed(c)
 
     feeds = _rate(feed, sec, 5)
+    t_ns = 1_765_000_000_123_456_789
+    rec_rate = _rate(lambda i: records.make_record(
+        "emu0001", "state/odom", records.odometry(t_ns, 1.0, 2.0, 0.3, 0.5, -0.1, "sip", (1.0, 2.0, 0.3)),
+        t_ns), sec, 200)
     return {
         "sip_decode_per_s": round(sip_rate), "command_encode_per_s": round(enc_rate),
         "framing_bytes_per_s": round(feeds * len(stream)), "framing_packets_per_s": round(feeds * 200),
+        "record_encode_per_s": round(rec_rate), "record_encode_us": round(1e6 / rec_rate, 2),
         "sip_body_bytes": len(body), "seconds_each": sec,
     }
 
@@ -67,6 +75,8 @@ def table(res: dict[str, Any]) -> str:
     rows = [["SIP decode (StandardSip.decode)", res["sip_decode_per_s"], "SIPs/s"],
             ["command encode (encode_command VEL)", res["command_encode_per_s"], "commands/s"],
             ["framing (PacketReader.feed)", res["framing_bytes_per_s"], "bytes/s"],
-            ["framing (PacketReader.feed)", res["framing_packets_per_s"], "packets/s"]]
+            ["framing (PacketReader.feed)", res["framing_packets_per_s"], "packets/s"],
+            ["telemetry record encode (make_record state/odom)", res["record_encode_per_s"], "records/s"]]
     return (md_table(["operation", "rate", "unit"], [[a, f"{b:,}", c] for a, b, c in rows])
-            + f"\n\none SIP body = {res['sip_body_bytes']} bytes; at 10 Hz the driver needs 10 SIPs/s")
+            + f"\n\none SIP body = {res['sip_body_bytes']} bytes; at 10 Hz the driver needs 10 SIPs/s; "
+              f"one record = {res['record_encode_us']} us (the loop encodes ~12 per 100 ms cycle)")
