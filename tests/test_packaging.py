@@ -41,6 +41,14 @@ def test_every_public_name_resolves_and_all_matches_the_table():
     assert set(patrolbot.__all__) <= set(dir(patrolbot))
 
 
+def test_the_readme_documents_every_public_name():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    table = readme[readme.index("**Public API.**"):]
+    table = table[:table.index("\n\n", table.index("| name |"))]
+    assert [n for n in patrolbot.__all__ if f"`{n}`" not in table] == []
+    assert "from patrolbot import Robot" in readme
+
+
 def test_star_import_gives_the_documented_names():
     ns: dict = {}
     exec("from patrolbot import *", ns)
