@@ -14,25 +14,16 @@ import pytest
 from helpers_emu import free_port
 
 from patrolbot.cli import main
-from patrolbot.params import load_robot_params
-from sim_server.scenario import load_scenario
-from sim_server.server import EmulatorServer
 
 
 @pytest.fixture()
-def pty_emulator():
-    srv = EmulatorServer(load_robot_params("patrolbot"), load_scenario("nominal"), port=0, pty=True)
-    srv.start()
-    yield srv
-    srv.stop()
+def pty_emulator(make_emulator):
+    return make_emulator(pty=True)
 
 
 @pytest.fixture()
-def tcp_emulator():
-    srv = EmulatorServer(load_robot_params("patrolbot"), load_scenario("nominal"), port=0)
-    srv.start()
-    yield srv
-    srv.stop()
+def tcp_emulator(make_emulator):
+    return make_emulator()
 
 
 @pytest.mark.slow
