@@ -160,3 +160,45 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["log", "info", str(junk)]) == 74
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(e.startswith("patrolbot log: error: ") for e in err)
+
+
+class Interrupted(Exception):
+    pass
+
+
+def test_a_signal_inside_the_writer_is_held_until_the_record_is_written(tmp_path, monkeypatch):
+    """SIGTERM arriving while the mcap Writer is half-way through a message record (here: sent
+    just before its data is written) used to leave a finished file with a corrupt chunk; now the
+    signal waits for the write, and every record, the interrupted one too, reads back."""
+    import os
+    import signal
+
+    from mcap.data_stream import RecordBuilder
+
+    original = RecordBuilder.write
+    fired = []
+
+    def signal_then_write(self, data):
+        # the 6th message's body: its index entry and header are written, its data not yet
+        if b'"message":"5"' in data and not fired:
+            fired.append(True)
+            os.kill(os.getpid(), signal.SIGTERM)  # the handler would run at the next bytecode
+        return original(self, data)
+
+    def on_sigterm(signum, frame):
+        raise Interrupted()
+
+    monkeypatch.setattr(RecordBuilder, "write", signal_then_write)
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    path = tmp_path / "sig.mcap"
+    lg = McapLogger(path)
+    try:
+        with pytest.raises(Interrupted):
+            for i in range(10):
+                lg.write(r.make_record("emu0001", "log", r.log(1000 + i, 2, str(i)), 1000 + i))
+    finally:
+        lg.close()  # as the CLI's cleanup does on the way out
+        signal.signal(signal.SIGTERM, previous)
+    assert fired
+    got = [json.loads(data)["message"] for _, _, _, data in read_log(path)]  # was: corrupt MCAP data
+    assert got == [str(i) for i in range(6)] and lg.messages == 6  # the interrupted write completed
