@@ -162,18 +162,20 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert len(err) == 3 and all(e.startswith("patrolbot log: error: ") for e in err)
 
 
-class Interrupted(Exception):
-    pass
-
-
-def test_a_signal_inside_the_writer_is_held_until_the_record_is_written(tmp_path, monkeypatch):
+def test_a_signal_inside_the_writer_is_raised_after_the_record_is_written(tmp_path, monkeypatch):
     """SIGTERM arriving while the mcap Writer is half-way through a message record (here: sent
-    just before its data is written) used to leave a finished file with a corrupt chunk; now the
-    signal waits for the write, and every record, the interrupted one too, reads back."""
+    just before its data is written) used to leave a finished file with a corrupt chunk ("corrupt
+    MCAP data", seen once in a full run). With the CLI's handler the Terminated is raised right
+    after the write, and every record, the interrupted one too, reads back. Another thread is
+    alive, as in any real run: the kernel may deliver the signal to it, so blocking the signal in
+    the main thread alone would not help."""
     import os
     import signal
+    import threading
 
     from mcap.data_stream import RecordBuilder
+
+    import patrolbot.cli as cli
 
     original = RecordBuilder.write
     fired = []
@@ -185,20 +187,21 @@ def test_a_signal_inside_the_writer_is_held_until_the_record_is_written(tmp_path
             os.kill(os.getpid(), signal.SIGTERM)  # the handler would run at the next bytecode
         return original(self, data)
 
-    def on_sigterm(signum, frame):
-        raise Interrupted()
-
     monkeypatch.setattr(RecordBuilder, "write", signal_then_write)
-    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    done = threading.Event()
+    other = threading.Thread(target=done.wait, daemon=True)
+    other.start()
+    previous = signal.signal(signal.SIGTERM, cli._on_sigterm)
     path = tmp_path / "sig.mcap"
     lg = McapLogger(path)
     try:
-        with pytest.raises(Interrupted):
+        with pytest.raises(cli.Terminated):
             for i in range(10):
                 lg.write(r.make_record("emu0001", "log", r.log(1000 + i, 2, str(i)), 1000 + i))
     finally:
         lg.close()  # as the CLI's cleanup does on the way out
         signal.signal(signal.SIGTERM, previous)
+        done.set()
     assert fired
     got = [json.loads(data)["message"] for _, _, _, data in read_log(path)]  # was: corrupt MCAP data
     assert got == [str(i) for i in range(6)] and lg.messages == 6  # the interrupted write completed

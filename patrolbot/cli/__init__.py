@@ -14,6 +14,7 @@ import sys
 
 from .. import __version__
 from ..errors import EXIT_INTERRUPTED, PatrolbotError
+from ..interrupts import raise_or_defer
 from ..paths import use_configs_dir
 
 SUBCOMMANDS = [
@@ -53,7 +54,11 @@ class Terminated(KeyboardInterrupt):
 
 
 def _on_sigterm(signum, frame):  # noqa: ARG001
-    raise Terminated()
+    raise_or_defer(Terminated())  # deferred while a record is being written (patrolbot.interrupts)
+
+
+def _on_sigint(signum, frame):  # noqa: ARG001
+    raise_or_defer(KeyboardInterrupt())
 
 
 class _Parser(argparse.ArgumentParser):
@@ -101,8 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    previous_sigint = None
     try:
         signal.signal(signal.SIGTERM, _on_sigterm)
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when ignored (a
+            previous_sigint = signal.signal(signal.SIGINT, _on_sigint)      # shell's background job)
     except ValueError:  # not in the main thread (tests calling main())
         pass
     previous_configs = None
@@ -120,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     finally:
         use_configs_dir(previous_configs)  # main() called in-process (tests) leaves no trace
+        if previous_sigint is not None:
+            signal.signal(signal.SIGINT, previous_sigint)
 
 
 if __name__ == "__main__":  # pragma: no cover

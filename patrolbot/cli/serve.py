@@ -9,6 +9,7 @@ import signal
 from typing import Any
 
 from ..errors import UnavailableError, UsageError
+from ..interrupts import raise_or_defer
 from ._common import add_robot_argument, open_robot_from_args
 
 log = logging.getLogger("patrolbot.serve")
@@ -140,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
     # ENABLE 0, CLOSE, MCAP finished). A second one interrupts whatever is still waiting.
     def on_signal(signum: int, frame: Any) -> None:  # noqa: ARG001
         if service.stopping:
-            raise KeyboardInterrupt
+            raise_or_defer(KeyboardInterrupt())
         log.info("signal %d: stopping", signum)
         service.request_stop()
 

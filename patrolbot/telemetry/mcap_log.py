@@ -9,11 +9,9 @@ from __future__ import annotations
 import json
 import logging
 import os
-import signal
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +23,7 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from ..errors import IOFailure
+from ..interrupts import held
 from .records import Record
 from .schemas import SCHEMA_NAMES, schema_bytes
 
@@ -36,29 +35,6 @@ LIBRARY = f"patrolbot {__version__}"
 ACTIVE_SUFFIX = ".active"
 MEDIA_TYPES = {".yaml": "application/yaml", ".yml": "application/yaml", ".json": "application/json",
                ".json5": "application/json5"}
-
-
-_DEFERRED_SIGNALS = {signal.SIGINT, signal.SIGTERM}
-
-
-@contextmanager
-def _signals_held() -> Iterator[None]:
-    """Hold SIGINT/SIGTERM back while the mcap Writer runs, on the main thread.
-
-    Python runs a signal handler between any two bytecodes of the main thread, and ours raise
-    (KeyboardInterrupt, the CLI's Terminated). Raised inside the Writer, the exception leaves the
-    open chunk's message index pointing at a message that was never written; the file is then
-    finished on the way out (close() in a finally) with a valid summary and a corrupt chunk
-    ("corrupt MCAP data" when read in log-time order). Blocked, the kernel keeps the signal
-    pending for the few microseconds of the write, and the handler runs right after it."""
-    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED_SIGNALS)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def final_path(path: str | os.PathLike[str]) -> Path:
@@ -74,7 +50,12 @@ def _stringify(data: dict[str, Any]) -> dict[str, str]:
 
 
 class McapLogger:
-    """A telemetry sink writing every record to an MCAP file (thread-safe, idempotent close)."""
+    """A telemetry sink writing every record to an MCAP file (thread-safe, idempotent close).
+
+    Every call into the mcap Writer runs in `interrupts.held()`: a SIGINT/SIGTERM that the CLI
+    turns into an exception is raised after the record, not half-way through it (the chunk's
+    message index would point at a half-written record, and the file finished on the way out
+    would read as corrupt)."""
 
     def __init__(self, path: str | os.PathLike[str], metadata: dict[str, dict[str, Any]] | None = None,
                  attachments: list[str | os.PathLike[str]] | None = None, *,
@@ -123,7 +104,7 @@ class McapLogger:
 
     def write(self, record: Record) -> None:
         """Add one record (its topic's channel and schema are registered on first use)."""
-        with _signals_held(), self._lock:
+        with held(), self._lock:
             if self._closed:
                 return
             size = len(record.data) + MESSAGE_OVERHEAD
@@ -147,7 +128,7 @@ class McapLogger:
 
     def add_metadata(self, name: str, data: dict[str, Any]) -> None:
         """A metadata record (robot identity, params, config packet, versions...); any time before close."""
-        with _signals_held(), self._lock:
+        with held(), self._lock:
             if not self._closed:
                 self._writer.add_metadata(name, _stringify(data))
 
@@ -161,13 +142,13 @@ class McapLogger:
             raise IOFailure(f"{p}: cannot attach ({exc.strerror})") from None
         if media_type is None:
             media_type = MEDIA_TYPES.get(p.suffix, "text/plain")
-        with _signals_held(), self._lock:
+        with held(), self._lock:
             if not self._closed:
                 self._writer.add_attachment(ctime, time.time_ns(), p.name, media_type, data)
 
     def close(self) -> None:
         """Finish the file and rename it to its final name; safe to call twice or from a finally."""
-        with _signals_held(), self._lock:
+        with held(), self._lock:
             if self._closed:
                 return
             self._closed = True
