@@ -62,3 +62,7 @@ class Cancelled(PatrolbotError):
 
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread so that every cleanup path runs (like Ctrl-C)."""
+
+
+class MissingDependency(UnavailableError):
+    """An optional package (an extra such as `patrolbot[plots]`) is needed but not installed."""

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .config import bounded, build, load_yaml
 from .errors import ConfigError
-from .paths import configs_dir, resolve_config
+from .paths import config_files, resolve_config, search_path
 
 
 @dataclass(frozen=True)
@@ -122,7 +122,7 @@ class ParamSets:
     the driver's I/O thread only looks one up (no YAML parsing there)."""
 
     by_subclass: dict[str, RobotParams]
-    folder: Path
+    folder: str  # where they were looked for (for the error message)
 
     def for_subclass(self, subclass: str) -> RobotParams:
         """The set whose identity.subclass matches (case-insensitive), or a clear ConfigError."""
@@ -137,13 +137,14 @@ class ParamSets:
 
 
 def load_param_sets() -> ParamSets:
-    """Load every configs/robots/*.yaml (the first file of a subclass wins; ConfigError on a bad file)."""
-    folder = configs_dir() / "robots"
+    """Load every robots/*.yaml on the config search path (the file that wins for each name; the
+    first file of a subclass wins; ConfigError on a bad file)."""
     table: dict[str, RobotParams] = {}
-    for path in sorted(folder.glob("*.yaml")):
+    for path in config_files("robots").values():
         params = load_robot_params(path)
         table.setdefault(params.identity.subclass.lower(), params)
-    return ParamSets(table, folder)
+    where = ", ".join(str(folder / "robots") for _, folder in search_path())
+    return ParamSets(table, where)
 
 
 def params_for_subclass(subclass: str) -> RobotParams:

@@ -6,43 +6,27 @@ import json
 import logging
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 
 import pytest
+from helpers_emu import free_port
 
 from patrolbot.cli import main
-from patrolbot.params import load_robot_params
-from sim_server.scenario import load_scenario
-from sim_server.server import EmulatorServer
-
-
-def _free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 @pytest.fixture()
-def pty_emulator():
-    srv = EmulatorServer(load_robot_params("patrolbot"), load_scenario("nominal"), port=0, pty=True)
-    srv.start()
-    yield srv
-    srv.stop()
+def pty_emulator(make_emulator):
+    return make_emulator(pty=True)
 
 
 @pytest.fixture()
-def tcp_emulator():
-    srv = EmulatorServer(load_robot_params("patrolbot"), load_scenario("nominal"), port=0)
-    srv.start()
-    yield srv
-    srv.stop()
+def tcp_emulator(make_emulator):
+    return make_emulator()
 
 
+@pytest.mark.slow
 def test_info_json_shape_sim(capsys):
     assert main(["info", "sim://", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -52,6 +36,7 @@ def test_info_json_shape_sim(capsys):
     assert out["battery_v"] > 10 and out["params"]["vel2_divisor"] == 20
 
 
+@pytest.mark.slow
 def test_info_human_over_pty(pty_emulator, capsys):
     path = pty_emulator.endpoints[0]["pty"]
     assert main(["info", path]) == 0
@@ -59,6 +44,7 @@ def test_info_human_over_pty(pty_emulator, capsys):
     assert "PatrolBot / Pioneer / patrolbot-sh" in text and "battery" in text and "EMU0001" in text
 
 
+@pytest.mark.slow
 def test_drive_json_shape_sim(capsys):
     assert main(["drive", "sim://", "--vel", "400", "--duration", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -70,6 +56,7 @@ def test_drive_json_shape_sim(capsys):
     assert out["stopped"] is True and out["accepted"] is True
 
 
+@pytest.mark.slow
 def test_drive_wheels_over_tcp(tcp_emulator, capsys):
     url = "tcp://" + tcp_emulator.endpoints[0]["tcp"]
     assert main(["drive", url, "--wheels", "200,400", "--duration", "0.5", "--json"]) == 0
@@ -80,7 +67,7 @@ def test_drive_wheels_over_tcp(tcp_emulator, capsys):
 
 def test_unreachable_port_exit_69_fast(capsys):
     t0 = time.monotonic()
-    assert main(["info", f"tcp://127.0.0.1:{_free_port()}"]) == 69
+    assert main(["info", f"tcp://127.0.0.1:{free_port()}"]) == 69
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("patrolbot info: error:") and "refused" in err[0]
     assert time.monotonic() - t0 < 5
@@ -103,6 +90,7 @@ def test_usage_errors_exit_2(argv, capsys):
     assert capsys.readouterr().err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_sigint_during_drive_stops_the_robot(tcp_emulator, caplog):
     """A real `patrolbot drive` process: SIGINT -> VEL 0, ENABLE 0, CLOSE; exit 130; robot at rest."""
     url = "tcp://" + tcp_emulator.endpoints[0]["tcp"]

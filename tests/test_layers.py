@@ -23,7 +23,7 @@ PACKAGES = ("patrolbot", "controller", "sim_server")
 LAYERS: dict[str, tuple[str, ...]] = {
     "protocol": ("patrolbot.protocol",),
     "base": ("patrolbot.errors", "patrolbot.config", "patrolbot.paths", "patrolbot.params",
-             "patrolbot._version"),
+             "patrolbot._version", "patrolbot.interrupts"),
     "transport": ("patrolbot.transport",),
     "driver": ("patrolbot.robot", "patrolbot.options", "patrolbot.pairing", "patrolbot.link",
                "patrolbot.state", "patrolbot.odometry"),

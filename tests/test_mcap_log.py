@@ -46,6 +46,7 @@ def test_logger_writes_active_then_renames(tmp_path):
     assert sum(1 for _ in read_log(tmp_path / "run.mcap")) == n
 
 
+@pytest.mark.slow
 def test_every_message_validates_and_chunks_are_small(tmp_path):
     lg, bus, n = write_log(tmp_path / "run.mcap", n_cycles=600)
     bus.close()
@@ -133,6 +134,7 @@ def test_recover_of_finished_file_loses_nothing(tmp_path):
     assert res.finished and not res.data_lost and res.messages_kept == n
 
 
+@pytest.mark.slow
 def test_cli_log_info_and_recover(tmp_path, capsys):
     cut, n = truncated_copy(tmp_path, 0.7)
     assert main(["log", "info", str(tmp_path / "full.mcap")]) == 0
@@ -158,3 +160,48 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["log", "info", str(junk)]) == 74
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(e.startswith("patrolbot log: error: ") for e in err)
+
+
+def test_a_signal_inside_the_writer_is_raised_after_the_record_is_written(tmp_path, monkeypatch):
+    """SIGTERM arriving while the mcap Writer is half-way through a message record (here: sent
+    just before its data is written) used to leave a finished file with a corrupt chunk ("corrupt
+    MCAP data", seen once in a full run). With the CLI's handler the Terminated is raised right
+    after the write, and every record, the interrupted one too, reads back. Another thread is
+    alive, as in any real run: the kernel may deliver the signal to it, so blocking the signal in
+    the main thread alone would not help."""
+    import os
+    import signal
+    import threading
+
+    from mcap.data_stream import RecordBuilder
+
+    import patrolbot.cli as cli
+
+    original = RecordBuilder.write
+    fired = []
+
+    def signal_then_write(self, data):
+        # the 6th message's body: its index entry and header are written, its data not yet
+        if b'"message":"5"' in data and not fired:
+            fired.append(True)
+            os.kill(os.getpid(), signal.SIGTERM)  # the handler would run at the next bytecode
+        return original(self, data)
+
+    monkeypatch.setattr(RecordBuilder, "write", signal_then_write)
+    done = threading.Event()
+    other = threading.Thread(target=done.wait, daemon=True)
+    other.start()
+    previous = signal.signal(signal.SIGTERM, cli._on_sigterm)
+    path = tmp_path / "sig.mcap"
+    lg = McapLogger(path)
+    try:
+        with pytest.raises(cli.Terminated):
+            for i in range(10):
+                lg.write(r.make_record("emu0001", "log", r.log(1000 + i, 2, str(i)), 1000 + i))
+    finally:
+        lg.close()  # as the CLI's cleanup does on the way out
+        signal.signal(signal.SIGTERM, previous)
+        done.set()
+    assert fired
+    got = [json.loads(data)["message"] for _, _, _, data in read_log(path)]  # was: corrupt MCAP data
+    assert got == [str(i) for i in range(6)] and lg.messages == 6  # the interrupted write completed

@@ -15,6 +15,8 @@ from typing import NoReturn
 
 from .._version import __version__
 from ..errors import PatrolbotError, Terminated
+from ..interrupts import raise_or_defer
+from ..paths import use_configs_dir
 from .exits import EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, exit_code
 
 SUBCOMMANDS = [
@@ -31,6 +33,7 @@ SUBCOMMANDS = [
     "foxglove-layout",
     "log",
     "bench",
+    "configs",
 ]
 
 EPILOG = """exit codes:
@@ -45,8 +48,17 @@ EPILOG = """exit codes:
 """
 
 
+CONFIGS_HELP = ("a folder of your own configuration files (robots/, controllers/, trajectories/, sim/, "
+                "zenoh/), searched first; a name it lacks comes from $PATROLBOT_CONFIGS, /etc/patrolbot, "
+                "then the bundled files")
+
+
 def _on_sigterm(signum, frame):  # noqa: ARG001
-    raise Terminated()
+    raise_or_defer(Terminated())  # deferred while a record is being written (patrolbot.interrupts)
+
+
+def _on_sigint(signum, frame):  # noqa: ARG001
+    raise_or_defer(KeyboardInterrupt())
 
 
 class _Parser(argparse.ArgumentParser):
@@ -68,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
         help="logging level on stderr (default WARNING)",
     )
+    parser.add_argument("--configs", metavar="DIR", default=None, help=CONFIGS_HELP)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
         try:
@@ -77,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # subcommand not built yet
             raise
         mod.register(sub)
+    for p in sub.choices.values():  # `patrolbot run --configs DIR ...` works as well as before the command
+        # SUPPRESS: a subcommand without the option must not reset the value given before it
+        p.add_argument("--configs", metavar="DIR", default=argparse.SUPPRESS, help=CONFIGS_HELP)
     return parser
 
 
@@ -90,11 +106,16 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_USAGE
+    previous_sigint = None
     try:
         signal.signal(signal.SIGTERM, _on_sigterm)
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when ignored (a
+            previous_sigint = signal.signal(signal.SIGINT, _on_sigint)      # shell's background job)
     except ValueError:  # not in the main thread (tests calling main())
         pass
+    previous_configs = None
     try:
+        previous_configs = use_configs_dir(args.configs)
         return int(args.func(args) or 0)
     except PatrolbotError as exc:
         print(f"patrolbot {args.command}: error: {exc}", file=sys.stderr)
@@ -105,6 +126,10 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     except BrokenPipeError:
         return 0
+    finally:
+        use_configs_dir(previous_configs)  # main() called in-process (tests) leaves no trace
+        if previous_sigint is not None:
+            signal.signal(signal.SIGINT, previous_sigint)
 
 
 if __name__ == "__main__":  # pragma: no cover

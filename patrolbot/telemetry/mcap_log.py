@@ -22,6 +22,7 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
 from ..errors import IOFailure
+from ..interrupts import held
 from .mcap_format import ACTIVE_SUFFIX, CHUNK_LIMIT, LIBRARY
 from .records import Record
 from .recover import scan
@@ -47,7 +48,12 @@ def _stringify(data: dict[str, Any]) -> dict[str, str]:
 
 
 class McapLogger:
-    """A telemetry sink writing every record to an MCAP file (thread-safe, idempotent close)."""
+    """A telemetry sink writing every record to an MCAP file (thread-safe, idempotent close).
+
+    Every call into the mcap Writer runs in `interrupts.held()`: a SIGINT/SIGTERM that the CLI
+    turns into an exception is raised after the record, not half-way through it (the chunk's
+    message index would point at a half-written record, and the file finished on the way out
+    would read as corrupt)."""
 
     def __init__(self, path: str | os.PathLike[str], metadata: dict[str, dict[str, Any]] | None = None,
                  attachments: list[str | os.PathLike[str]] | None = None, *,
@@ -96,7 +102,7 @@ class McapLogger:
 
     def write(self, record: Record) -> None:
         """Add one record (its topic's channel and schema are registered on first use)."""
-        with self._lock:
+        with held(), self._lock:
             if self._closed:
                 return
             size = len(record.data) + MESSAGE_OVERHEAD
@@ -120,7 +126,7 @@ class McapLogger:
 
     def add_metadata(self, name: str, data: dict[str, Any]) -> None:
         """A metadata record (robot identity, params, config packet, versions...); any time before close."""
-        with self._lock:
+        with held(), self._lock:
             if not self._closed:
                 self._writer.add_metadata(name, _stringify(data))
 
@@ -134,13 +140,13 @@ class McapLogger:
             raise IOFailure(f"{p}: cannot attach ({exc.strerror})") from None
         if media_type is None:
             media_type = MEDIA_TYPES.get(p.suffix, "text/plain")
-        with self._lock:
+        with held(), self._lock:
             if not self._closed:
                 self._writer.add_attachment(ctime, time.time_ns(), p.name, media_type, data)
 
     def close(self) -> None:
         """Finish the file and rename it to its final name; safe to call twice or from a finally."""
-        with self._lock:
+        with held(), self._lock:
             if self._closed:
                 return
             self._closed = True
