@@ -10,12 +10,12 @@ import sys
 
 import pytest
 
-from patrolbot.paths import configs_dir
+from patrolbot.paths import bundled_dir
 from patrolbot.telemetry.layout import DEFAULT_ROBOT, dumps, layout, layout_reads, message_path, split_path
 from patrolbot.telemetry.mcap_log import iter_log, log_info
 from patrolbot.telemetry.records import STREAMS, schema_for_stream
 
-SHIPPED = configs_dir() / "foxglove" / "patrolbot.json"
+SHIPPED = bundled_dir() / "foxglove" / "patrolbot.json"
 
 
 def test_the_shipped_file_is_the_generated_layout():

@@ -12,11 +12,11 @@ import zenoh.ext as zext
 from helpers_ros2 import TS, Ros2Service, Topic, TwistPublisher, graph, wait_until
 from helpers_serve import Emulator, endpoint, free_port, loopback_conf
 
-from patrolbot.paths import configs_dir
+from patrolbot.paths import bundled_dir
 from patrolbot.protocol.commands import Cmd
 
-SECURED = str(configs_dir() / "zenoh" / "secured.json5")
-USERS = configs_dir() / "zenoh" / "users.txt"
+SECURED = str(bundled_dir() / "zenoh" / "secured.json5")
+USERS = bundled_dir() / "zenoh" / "users.txt"
 NS = "/emu0001"
 
 
