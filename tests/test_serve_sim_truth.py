@@ -51,14 +51,15 @@ def test_sim_publishes_truth_at_the_sip_rate_while_driven():
             t0 = time.monotonic()
             while time.monotonic() - t0 < 2.0:
                 robot.next_state(1.0)
-        truths = [json.loads(d) for k, _, d in col.samples[n0:] if k == "patrolbot/emu0001/sim/truth"]
+            n1 = len(col)  # before close() stops the robot: the samples of the drive only
+        truths = [json.loads(d) for k, _, d in col.samples[n0:n1] if k == "patrolbot/emu0001/sim/truth"]
         rate = len(truths) / 2.0
         assert 8.0 <= rate <= 12.5, f"sim/truth at {rate:.1f} Hz"
         assert truths[-1]["x"] > 0.3 and abs(truths[-1]["v"] - 0.3) < 0.02
         times = [t["sim_time_s"] for t in truths]
         assert times == sorted(times) and len(set(times)) == len(times)
         # robot 2 has no client: published all the same, at rest
-        idle = [json.loads(d) for k, _, d in col.samples[n0:] if k == "patrolbot/emu0002/sim/truth"]
+        idle = [json.loads(d) for k, _, d in col.samples[n0:n1] if k == "patrolbot/emu0002/sim/truth"]
         assert len(idle) <= 26 and all(t["x"] == 0.0 and t["v"] == 0.0 for t in idle)
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
