@@ -27,6 +27,7 @@ class RobotOptions:
     pose_source: str = "sip"  # sip | encoder
     lockstep: bool | None = None
     sim_stat: bool | None = None
+    sim_truth: bool | None = None  # the emulator's full-precision truth packet (SIM_TRUTH 1)
     encoder: bool | None = None
     enable_motors: bool = True
     link_timeout_s: float = 0.5  # no SIP for this long: the link is lost

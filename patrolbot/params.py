@@ -93,6 +93,10 @@ class FirmwareParams:
     battery_sag_v_per_h: float = bounded(0.8, min=0, unit="V/h")
     battery_low_v: float = bounded(11.5, gt=0, unit="V")
     integration_step_ms: float = bounded(2.0, gt=0, max=5.0, unit="ms")
+    # When a command takes effect after its last byte arrived, and how old the state in a SIP is
+    # when it is sent (docs/emulator-timing.md: what is known of uARCS and what is assumed).
+    command_pickup_ms: float = bounded(0.0, min=0, max=1000, unit="ms")
+    sip_sample_age_ms: float = bounded(0.0, min=0, max=100, unit="ms")
     auto_baud: int = bounded(2, min=0, max=2)
 
 

@@ -42,8 +42,8 @@ from .params import ParamSets, RobotParams, load_param_sets
 from .protocol import client as cs
 from .protocol.client import ClientSession
 from .protocol.commands import Cmd, vel2_value
-from .protocol.packets import ConfigPacket, EncoderPacket, PacketType, SimStat, StandardSip
-from .state import LinkHealth, RateMeter, RobotState, StateDecoder, truth_from_simstat
+from .protocol.packets import ConfigPacket, EncoderPacket, PacketType, SimStat, SimTruth, StandardSip
+from .state import LinkHealth, RateMeter, RobotState, StateDecoder, truth_from_sim_truth, truth_from_simstat
 from .transport import Endpoint, RobotAddress, Transport, open_endpoint, parse_robot
 
 log = logging.getLogger("patrolbot.robot")
@@ -119,6 +119,8 @@ class Robot:
         self.endpoint: Endpoint = open_endpoint(self.address, opts.transport_options)
         self._want_lockstep = self.endpoint.lockstep_default if opts.lockstep is None else opts.lockstep
         self._want_sim_stat = self.endpoint.sim_stat_default if opts.sim_stat is None else opts.sim_stat
+        self._want_sim_truth = (self.endpoint.sim_truth_default if opts.sim_truth is None
+                                else opts.sim_truth)
         self._timing = replace(opts.timing or cs.SessionTiming(), sip_timeout_s=opts.link_timeout_s)
 
         self._lock = threading.RLock()
@@ -126,7 +128,8 @@ class Robot:
         self._link = LinkSupervisor(self._cond, auto_reconnect=opts.auto_reconnect,
                                     initial_s=opts.reconnect_initial_s, max_s=opts.reconnect_max_s,
                                     max_attempts=opts.max_reconnect_attempts)
-        self._pairer = CyclePairer(encoder=opts.encoder is not False, sim_stat=self._want_sim_stat)
+        self._pairer = CyclePairer(encoder=opts.encoder is not False, sim_stat=self._want_sim_stat,
+                                   sim_truth=self._want_sim_truth)
         self._queue: deque[RobotState] = deque()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -509,7 +512,7 @@ class Robot:
             switch_to_baud=p.client.switch_to_baud if p else 0,
             request_io=False,
             request_encoder=enc if enc is not None else True,
-            sim_stat=self._want_sim_stat, lockstep=self._want_lockstep,
+            sim_stat=self._want_sim_stat, sim_truth=self._want_sim_truth, lockstep=self._want_lockstep,
             enable_motors=self._motors_wanted,
         )
         with self._cond:
@@ -674,7 +677,8 @@ class Robot:
         else:
             self._odom.ticks_per_mm = ticks
         self._limits = motion_limits(params, cfg)
-        self._pairer.expect(encoder=self._session.opt.request_encoder, sim_stat=self._session.opt.sim_stat)
+        self._pairer.expect(encoder=self._session.opt.request_encoder, sim_stat=self._session.opt.sim_stat,
+                            sim_truth=self._session.opt.sim_truth)
         serial = cfg.serial if cfg is not None and cfg.serial else None
         rid = self.options.robot_id or (serial or ev.name or "robot").lower()
         self.info = RobotInfo(self.robot, rid, ev.name, ev.robot_class, ev.subclass, serial, cfg, params,
@@ -706,6 +710,8 @@ class Robot:
                 out = self._pairer.encoder(enc.left, enc.right)
             elif pt == PacketType.SIMSTAT:
                 out = self._pairer.sim_stat(truth_from_simstat(SimStat.decode(ev.body)))
+            elif pt == PacketType.SIM_TRUTH:
+                out = self._pairer.sim_truth(truth_from_sim_truth(SimTruth.decode(ev.body)))
             else:
                 return
         except ValueError as exc:  # ProtocolError: a malformed packet is counted, not fatal

@@ -245,6 +245,11 @@ class StateDecoder:
         )
 
 
+def truth_from_sim_truth(pkt: Any) -> Truth:
+    """The emulator's full-precision truth (SimTruth: m, rad) -> Truth."""
+    return Truth(pkt.x, pkt.y, normalize_angle(pkt.theta), pkt)
+
+
 def truth_from_simstat(sim: Any) -> Truth:
     """SIMSTAT true pose (mm, deg) -> Truth (m, rad)."""
     return Truth(sim.true_x / 1000.0, sim.true_y / 1000.0, normalize_angle(math.radians(sim.true_th)), sim)

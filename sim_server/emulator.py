@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
+from collections import deque
 from dataclasses import dataclass, replace
 
 from patrolbot.params import RobotParams
@@ -23,6 +24,7 @@ from patrolbot.protocol.packets import LockstepAck, StepAck
 
 from .clock import VirtualClock
 from .firmware import Firmware
+from .wire import FRAME_OVERHEAD, SerialWire
 
 log = logging.getLogger(__name__)
 
@@ -77,6 +79,13 @@ class RobotEmulator:
         self._vt = 0.0  # last virtual time the firmware was advanced to
         self.lockstep_cycle = 0  # the last lockstep cycle run (0 = none since lockstep began)
         self._last_cycle: list[bytes] = []  # that cycle's packet bodies, StepAck excluded
+        # Serial-line timing (sim_server/wire.py): frames wait here until their last byte has left.
+        wire = self.firmware.scenario.wire
+        self.wire: SerialWire | None = SerialWire(wire) if wire.pace else None
+        self._paced: deque[tuple[float, bytes]] = deque()  # (virtual time done, frame)
+        # The next cycle's packets, composed at its sampling instant (sim_server/timing.py).
+        self._sample_due: float | None = None
+        self._sampled: list[bytes] | None = None
 
     # ---- sessions --------------------------------------------------------------------------
 
@@ -105,8 +114,11 @@ class RobotEmulator:
             self.firmware.reset()
             self.clock = VirtualClock(real_now, speed=self.clock.speed)
             self._vt = 0.0
-            self._next_sip = None
+            self._schedule_sip(None)
             self._out.clear()
+            self._paced.clear()
+            if self.wire is not None:
+                self.wire.reset()
             self.stats.restarts += 1
 
     def end_session(self, real_now: float) -> None:
@@ -120,8 +132,11 @@ class RobotEmulator:
             self.firmware.on_close(vt)
         self.session.reset()
         self._leave_lockstep(real_now)
-        self._next_sip = None
+        self._schedule_sip(None)
         self._out.clear()
+        self._paced.clear()
+        if self.wire is not None:
+            self.wire.reset()
 
     def _fold_counters(self) -> None:
         s = self.session
@@ -146,29 +161,63 @@ class RobotEmulator:
                 self._process(real_now)
 
     def poll(self, real_now: float) -> bytes:
-        """Run time-driven work (SIPs, watchdog) up to now; return every byte to send."""
+        """Run time-driven work (SIPs, watchdog) up to now; return every byte to send (on a paced
+        serial line, the frames whose last byte has left by now)."""
         with self.lock:
-            self._run_until(real_now)
+            vt = self._run_until(real_now)
+            paced = self._paced
+            while paced and (self.clock.lockstep or paced[0][0] <= vt + 1e-9):
+                self._out += paced.popleft()[1]
             out, self._out = bytes(self._out), bytearray()
             return out
 
     def next_deadline(self, real_now: float) -> float | None:
-        """Real time of the next SIP or watchdog expiry (None: nothing scheduled)."""
+        """Real time of the next SIP, watchdog expiry or paced frame (None: nothing scheduled)."""
         with self.lock:
             t = self._next_virtual_event()
-            return None if t is None else self.clock.to_real(t)
+            if self._paced:
+                t = self._paced[0][0] if t is None else min(t, self._paced[0][0])
+            if t is None:
+                return None
+            if self.clock.lockstep and self._paced:
+                return real_now
+            return self.clock.to_real(t)
 
     @property
     def pending_output(self) -> bool:
-        return bool(self._out)
+        return bool(self._out) or bool(self._paced)
 
     # ---- time ------------------------------------------------------------------------------
 
     def _advance_to(self, vt: float) -> float:
         if vt > self._vt:
+            s = self._sample_due
+            if s is not None and s <= vt:  # the next cycle's sampling instant comes first
+                if s > self._vt:
+                    self.firmware.advance(s)
+                    self._vt = s
+                self._sampled = self._compose()
+                self._sample_due = None
             self.firmware.advance(vt)
             self._vt = vt
         return self._vt
+
+    def _schedule_sip(self, t: float | None) -> None:
+        """The next real-time SIP at virtual time t (None: none), its sampling instant armed."""
+        self._next_sip = t
+        self._arm_sample(t)
+
+    def _arm_sample(self, t: float | None) -> None:
+        """Compose the packets of the cycle sent at t at the state of `timing.sample_time(t)`."""
+        self._sampled = None
+        self._sample_due = None
+        if t is None:
+            return
+        s = self.firmware.timing.sample_time(t)
+        if s <= self._vt:
+            self._sampled = self._compose()
+        else:
+            self._sample_due = s
 
     def _watchdog_deadline(self) -> float | None:
         s = self.session
@@ -188,7 +237,7 @@ class RobotEmulator:
         if self._next_sip is not None and not self.clock.lockstep:
             behind = (vt - self._next_sip) / self.sip_cycle_s
             if behind > MAX_CATCHUP_CYCLES:  # the thread stalled: skip, as firmware would
-                self._next_sip += int(behind) * self.sip_cycle_s
+                self._schedule_sip(self._next_sip + int(behind) * self.sip_cycle_s)
         while True:
             t = self._next_virtual_event()
             if t is None or t > vt:
@@ -198,25 +247,25 @@ class RobotEmulator:
                 self._process(real_now)
             if self._next_sip is not None and not self.clock.lockstep and self._next_sip <= t:
                 self._emit_cycle(t)
-                self._next_sip += self.sip_cycle_s
+                self._schedule_sip(self._next_sip + self.sip_cycle_s)
         return self._advance_to(vt)
 
     # ---- events ----------------------------------------------------------------------------
 
     def _process(self, real_now: float) -> None:
         s = self.session
-        self._out += s.data_to_send()
+        self._queue_frame(b"", s.data_to_send())
         while (ev := s.next_event()) is not None:
             vt = self._vt
             if isinstance(ev, ps.CommandReceived):
                 self._command(ev.packet, real_now)
             elif isinstance(ev, ps.Opened):
                 self.firmware.on_open(vt)
-                self._next_sip = vt + self.sip_cycle_s
+                self._schedule_sip(self.firmware.timing.first_sip(vt, self.sip_cycle_s))
             elif isinstance(ev, ps.Closed):
                 self.firmware.on_close(vt)
                 self._leave_lockstep(real_now)
-                self._next_sip = None
+                self._schedule_sip(None)
                 if self.serial_line:
                     s.reset()  # a serial line goes back to wait mode on the same port
                 else:
@@ -238,7 +287,13 @@ class RobotEmulator:
             if self.clock.lockstep:  # a stray STEP in real time means nothing
                 self._step_to(decode_sim_step(pkt), real_now)
         else:
-            for body in self.firmware.handle_command(pkt, self._vt):
+            arrived = None
+            if self.wire is not None:
+                n = (len(pkt.body) if pkt.body else 2 + len(pkt.data)) + FRAME_OVERHEAD
+                arrived = self.wire.arrival(pkt.cmd, n, self._vt, self.clock.lockstep)
+                if pkt.cmd == Cmd.HOSTBAUD and self.wire.hostbaud(pkt.value):
+                    log.info("%s: serial line now at %d baud", self.robot_id, self.wire.baud)
+            for body in self.firmware.handle_command(pkt, self._vt, arrived):
                 self._send(body)
 
     def _lockstep_request(self, wanted: bool, real_now: float) -> None:
@@ -268,7 +323,7 @@ class RobotEmulator:
         if self.clock.lockstep:
             self.clock.resume(real_now)
             if self._next_sip is not None:
-                self._next_sip = self.clock.now(real_now) + self.sip_cycle_s
+                self._schedule_sip(self.clock.now(real_now) + self.sip_cycle_s)
 
     def _step_to(self, target: int | None, real_now: float) -> None:
         """Lockstep SIM_STEP to cycle `target`: run the cycles up to it once; a step to the cycle
@@ -293,6 +348,7 @@ class RobotEmulator:
             if not self.session.is_open:
                 break
             target = self.clock.step(self.sip_cycle_s)
+            self._arm_sample(target)
             wd = self._watchdog_deadline()
             if wd is not None and wd <= target:
                 t = self._advance_to(max(wd, self._vt))
@@ -304,31 +360,48 @@ class RobotEmulator:
             self._send(StepAck(self.lockstep_cycle).encode())
             self.stats.steps += 1
         if self._next_sip is not None:
-            self._next_sip = self._vt + self.sip_cycle_s
+            self._schedule_sip(self._vt + self.sip_cycle_s)
 
     def _emit_cycle(self, vt: float) -> list[bytes]:
-        """The SIP, then ENCODER and SIMSTAT if those streams are on (contract order); returns
-        the bodies sent."""
+        """The SIP, then ENCODER, SIMSTAT and SimTruth if those streams are on (contract order),
+        as sampled at the cycle's sampling instant; returns the bodies sent."""
+        bodies = self._sampled if self._sampled is not None else self._compose()
+        self._sampled = None
+        self._sample_due = None
         if not self.session.is_open:
             return []
-        sip = self.firmware.sip()
-        if sip.uctime is None:
-            # Robot time in every clock mode, so a client can stamp state in robot time.
-            sip = replace(sip, uctime=int(round(vt * 1e6)) & 0xFFFFFFFF)
-        bodies = [sip.encode()]
         self.stats.sips_sent += 1
-        enc = self.firmware.encoder_packet()
-        if enc is not None:
-            bodies.append(enc.encode())
-        stat = self.firmware.simstat()
-        if stat is not None:
-            bodies.append(stat.encode())
         for body in bodies:
             self._send(body)
         return bodies
 
+    def _compose(self) -> list[bytes]:
+        """The cycle's packet bodies from the firmware's state now."""
+        if not self.session.is_open:
+            return []
+        fw = self.firmware
+        sip = fw.sip()
+        if sip.uctime is None:
+            # Robot time in every clock mode, so a client can stamp state in robot time.
+            sip = replace(sip, uctime=int(round(self._vt * 1e6)) & 0xFFFFFFFF)
+        bodies = [sip.encode()]
+        for pkt in (fw.encoder_packet(), fw.simstat(), fw.sim_truth()):
+            if pkt is not None:
+                bodies.append(pkt.encode())
+        return bodies
+
     def _send(self, body: bytes) -> None:
-        self._out += self.session.send(body)
+        self._queue_frame(body, self.session.send(body))
+
+    def _queue_frame(self, body: bytes, frame: bytes) -> None:
+        """Bytes to the client: at once, or (paced serial line) once their last byte has left."""
+        if not frame:
+            return
+        if self.wire is None:
+            self._out += frame
+            return
+        done = self.wire.send(body, len(frame), self._vt)
+        self._paced.append((done, frame))
 
     def _ms(self) -> int:
         return int(round(self._vt * 1000)) & 0xFFFFFFFF

@@ -17,10 +17,11 @@ import struct
 
 from patrolbot.params import RobotParams
 from patrolbot.protocol.commands import Cmd, CommandPacket, decode_sim_set_pose, decode_vel2
-from patrolbot.protocol.packets import ConfigPacket, EncoderPacket, SimStat, StandardSip
+from patrolbot.protocol.packets import ConfigPacket, EncoderPacket, SimStat, SimTruth, StandardSip
 
 from .plant import ROT_HEAD, Plant
 from .scenario import Scenario
+from .timing import CommandTiming
 
 _TH_UNITS = 4096 / (2 * math.pi)  # THPOS units per radian (spec 4.4: true 2 pi / 4096)
 _I32 = 1 << 32
@@ -61,6 +62,7 @@ class Firmware:
         self.scenario = scenario or Scenario()
         self.seed = self.scenario.seed if self.scenario.seed is not None else seed
         self.plant = Plant(params, self.scenario, self.seed)
+        self.timing = CommandTiming.from_config(self.scenario.timing, params.firmware)
         self.reset()
 
     # ------------------------------------------------------------ lifecycle
@@ -90,6 +92,7 @@ class Firmware:
         self.rot_decel = fw.rot_decel_deg_s2
         self.encoder_mode = 0
         self.simstat_mode = 0
+        self.sim_truth_on = False  # SIM_TRUTH 1: the SimTruth extension packet after every SIP
         self.sonar_enabled = False
         self._apply_ramps()
 
@@ -154,8 +157,12 @@ class Firmware:
         self.estop_pressed = pressed
 
     # ------------------------------------------------------------- commands
-    def handle_command(self, pkt: CommandPacket, t: float) -> list[bytes]:
-        """Apply one client command received at virtual time t; return bodies to send at once."""
+    def handle_command(self, pkt: CommandPacket, t: float, arrived: float | None = None) -> list[bytes]:
+        """Apply one client command received at virtual time t (its last byte at the firmware at
+        `arrived`, later than t on a paced serial line); return bodies to send at once.
+
+        It takes effect when the timing model says (sim_server/timing.py: pick-up delay, stage
+        updates), plus the scenario's command latency."""
         self.advance(t)
         out: list[bytes] = []
         c = pkt.cmd
@@ -164,14 +171,16 @@ class Firmware:
         elif c == Cmd.SIM_STAT and pkt.int_value == 1:
             out.append(self._simstat().encode())
         lat = self.scenario.latency
-        if lat.delay_ms <= 0.0 and lat.jitter_ms <= 0.0:
+        arrived = t if arrived is None else max(t, arrived)
+        if (lat.delay_ms <= 0.0 and lat.jitter_ms <= 0.0 and arrived <= t and self.timing.immediate
+                and not self._queue):
             self._apply(pkt)
             return out
         delay = lat.delay_ms
         if lat.jitter_ms > 0.0:
             delay += self._rng_latency.uniform(-lat.jitter_ms, lat.jitter_ms)
         # Firmware reads its input in order: jitter delays commands but never reorders them.
-        te = max(t + max(0.0, delay) / 1000.0, self._last_effect)
+        te = max(self.timing.effect_time(arrived) + max(0.0, delay) / 1000.0, self._last_effect)
         self._last_effect = te
         self._seq += 1
         heapq.heappush(self._queue, (te, self._seq, pkt))
@@ -239,6 +248,8 @@ class Firmware:
             self.encoder_mode = max(0, v)
         elif c == Cmd.SIM_STAT:
             self.simstat_mode = 2 if v >= 2 else 0  # 1 was answered at once
+        elif c == Cmd.SIM_TRUTH:
+            self.sim_truth_on = v >= 1
         elif c == Cmd.SONAR:
             self.sonar_enabled = bool(v)
         elif c == Cmd.SIM_SET_POSE:
@@ -403,6 +414,14 @@ class Firmware:
     def simstat(self) -> SimStat | None:
         """A SIMSTAT while SIM_STAT 2 streaming is on, else None (SIM_STAT 1 is answered at once)."""
         return self._simstat() if self.simstat_mode >= 2 else None
+
+    def sim_truth(self) -> SimTruth | None:
+        """The full-precision truth of now (SimTruth, 0xF3) while SIM_TRUTH 1 is on, else None."""
+        if not self.sim_truth_on:
+            return None
+        x, y, th = self.truth
+        v, w = self.truth_velocity
+        return SimTruth(int(round(self.now * 1e6)) & 0xFFFFFFFF, x, y, th, v, w)
 
     def _simstat(self) -> SimStat:
         x, y, th = self.truth

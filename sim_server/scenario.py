@@ -142,6 +142,41 @@ class Latency:
 
 
 @dataclass(frozen=True)
+class Timing:
+    """When the firmware acts on a command and when it samples the state a SIP reports
+    (sim_server/timing.py, docs/emulator-timing.md).
+
+    continuous: a command takes effect `command_pickup_ms` after its last byte arrived; a SIP
+    reports the state `sip_sample_age_ms` before it is sent. stage: as MobileSim/AMRISim's
+    simulation loop, commands take effect and the state is sampled on `update_ms` boundaries
+    (a command arriving after an update waits for the next one; the SIP reports the pose of the
+    last update). null: the robot's firmware parameter.
+    """
+
+    model: Literal["continuous", "stage"] = "continuous"
+    update_ms: float = bounded(100.0, gt=0, max=1000, unit="ms")
+    command_pickup_ms: float | None = bounded(None, min=0, max=1000, unit="ms")
+    sip_sample_age_ms: float | None = bounded(None, min=0, max=100, unit="ms")
+
+
+@dataclass(frozen=True)
+class Wire:
+    """Serial-line timing (sim_server/wire.py): every byte takes bits_per_byte/baud seconds.
+
+    With `pace: true` the emulator sends each packet when its last byte would have left a UART at
+    the line's baud (real time), and a command takes effect only once its last byte has arrived
+    (virtual time, so lockstep sees the same delays). The line starts at `baud`; HOSTBAUD switches
+    it (`hostbaud: false`: the firmware ignores HOSTBAUD). Packets only an emulator sends (SIMSTAT,
+    SimTruth, the lockstep acks) take no line time: a real robot does not send them.
+    """
+
+    pace: bool = False
+    baud: int = bounded(9600, choices=(9600, 19200, 38400, 57600, 115200))
+    hostbaud: bool = True
+    bits_per_byte: int = bounded(10, min=8, max=12)  # 8N1: start + 8 data + stop
+
+
+@dataclass(frozen=True)
 class Battery:
     """Battery model: start voltage and sag rate (null = the robot parameters)."""
 
@@ -202,6 +237,8 @@ class Scenario:
     pushes: list[Push] = field(default_factory=list)
     friction: Friction = field(default_factory=Friction)
     latency: Latency = field(default_factory=Latency)
+    timing: Timing = field(default_factory=Timing)
+    wire: Wire = field(default_factory=Wire)
     battery: Battery = field(default_factory=Battery)
     estop: EStop = field(default_factory=EStop)
     drive: Drive = field(default_factory=Drive)

@@ -1,4 +1,8 @@
-"""`sim://[SCENARIO]`: an emulator started in-process on 127.0.0.1, reached over a real TCP socket.
+"""`sim://[SCENARIO]`: an emulator started in-process on 127.0.0.1, reached over a real TCP socket,
+or over a pseudo-terminal opened as a serial port when the scenario paces a serial line
+(`wire.pace: true`, e.g. sim://serial-9600): the driver then runs the serial handshake (WMS2,
+HOSTBAUD to 38400) on a real pyserial port, and the emulator paces the bytes at the line's baud
+(in lockstep the line time counts in virtual time; docs/emulator-timing.md).
 
 A transport scheme like any other, registered from here (the application layer) through the
 `patrolbot.transports` entry point and `register()`, so the driver never imports the emulator.
@@ -19,6 +23,8 @@ from sim_server.server import EmulatorServer
 from ..errors import UnavailableError, UsageError
 from ..params import load_robot_params
 from ..transport import Endpoint, RobotAddress, TcpTransport, TransportScheme, register_transport
+from ..transport.base import Transport
+from ..transport.serialport import SerialTransport
 
 OPTIONS = ("overrides", "robot_params", "seed", "speed")
 
@@ -29,6 +35,7 @@ class SimEndpoint(Endpoint):
     reopen_after_stale_close = True
     lockstep_default = True
     sim_stat_default = True
+    sim_truth_default = True  # full-precision truth for the metrics (SIMSTAT has whole degrees)
 
     def __init__(self, address: RobotAddress, options: Mapping[str, object]) -> None:
         super().__init__(address)
@@ -47,16 +54,33 @@ class SimEndpoint(Endpoint):
         self.speed = _number(options.get("speed", 1.0), "speed", address)
         self.server: EmulatorServer | None = None
         self._host, self._port = "", 0
+        self._pty: str | None = None  # the pseudo-terminal of a paced serial line
+        self._baud = address.baud
+
+    @property
+    def serial(self) -> bool:
+        return self._pty is not None
+
+    @property
+    def baud(self) -> int:
+        return self._baud
 
     def start(self) -> None:
         """Start the emulator (ConfigError for a bad scenario, UnavailableError if it cannot bind)."""
         self.close()
         params = load_robot_params(self.robot_params)
         scenario = load_scenario(self.scenario_name, self.overrides)
-        server = EmulatorServer(params, scenario, host="127.0.0.1", port=0, robots=1,
+        pty = scenario.wire.pace
+        server = EmulatorServer(params, scenario, host="127.0.0.1", port=0, robots=1, pty=pty,
                                 speed=self.speed, allow_lockstep=True, seed=self.seed)
         server.start()
         self.server = server
+        if pty:
+            self._pty = str(server.endpoints[0]["pty"])
+            self._baud = scenario.wire.baud
+            self.reopen_after_stale_close = False  # a serial line has no connection to end
+            self.label = f"{self.address.raw} (pty {self._pty})"
+            return
         for ep in server.endpoints:
             if "tcp" in ep:
                 host, _, port = str(ep["tcp"]).rpartition(":")
@@ -66,12 +90,15 @@ class SimEndpoint(Endpoint):
         self.close()
         raise UnavailableError("in-process emulator started without a TCP endpoint")
 
-    def open(self, connect_timeout: float) -> TcpTransport:
+    def open(self, connect_timeout: float) -> Transport:
         if self.server is None:
             raise UnavailableError(f"{self.address.raw}: the emulator is not running")
+        if self._pty is not None:
+            return SerialTransport(self._pty, self._baud)
         return TcpTransport(self._host, self._port, connect_timeout=connect_timeout)
 
     def close(self) -> None:
+        self._pty = None
         server, self.server = self.server, None
         if server is not None:
             server.stop()

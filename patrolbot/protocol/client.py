@@ -65,7 +65,7 @@ SWEEP_BAUDS = (9600, 38400, 115200, 19200, 57600)  # ARIA's CLOSE sweep on the 2
 MAX_SYNC_ATTEMPTS = 50
 NEVER = float("inf")
 # The packets a lockstep cycle carries before its StepAck (docs/architecture.md).
-_CYCLE_EXTRAS = frozenset({PacketType.ENCODER, PacketType.SIMSTAT})
+_CYCLE_EXTRAS = frozenset({PacketType.ENCODER, PacketType.SIMSTAT, PacketType.SIM_TRUTH})
 _MAX_CYCLE_PACKETS = 8  # a cycle is a SIP and at most two companions; more is not a cycle
 
 
@@ -100,6 +100,7 @@ class SessionOptions:
     request_io: bool = False
     request_encoder: bool = True
     sim_stat: bool = False
+    sim_truth: bool = False  # ask for the SimTruth extension packet (SIM_TRUTH 1; emulators only)
     lockstep: bool = False
     enable_motors: bool = True
 
@@ -504,6 +505,8 @@ class ClientSession:
             self._cmd(Cmd.ENCODER, 2, now)
         if self.opt.sim_stat:
             self._cmd(Cmd.SIM_STAT, 2, now)  # always with the int (spec 3: a bare SIM_STAT means stop)
+        if self.opt.sim_truth:
+            self._cmd(Cmd.SIM_TRUTH, 1, now)
         if self.opt.lockstep:
             self._cmd(Cmd.SIM_LOCKSTEP, 1, now)
             self._enter(_S.LOCKSTEP, timeout_at=now + self.t.lockstep_wait_s,

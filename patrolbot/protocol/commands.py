@@ -155,6 +155,7 @@ class Cmd(IntEnum):
     # patrolbot extensions (docs/architecture.md, "The lockstep convention").
     SIM_LOCKSTEP = 241
     SIM_STEP = 242
+    SIM_TRUTH = 243  # patrolbot extension: int 1 = SimTruth (0xF3) after every SIP, 0 = off
     BATTEST = 250
     DIGTEMPTEST = 251
     SPOOFANALOGTEMP = 252

@@ -35,6 +35,7 @@ class PacketType(IntEnum):
     IO = 0xF0
     LOCKSTEP_ACK = 0xF1  # patrolbot extension: answer to SIM_LOCKSTEP
     STEP_ACK = 0xF2  # patrolbot extension: ends each lockstep cycle (answer to SIM_STEP)
+    SIM_TRUTH = 0xF3  # patrolbot extension: full-precision ground truth (after SIM_TRUTH 1)
     RESET_FE = 0xFE  # "microcontroller reset" to ARIA (spec 1.6): never sent
     RESET_FF = 0xFF  # the same
 
@@ -571,6 +572,44 @@ class LockstepAck:
         return cls(bool(enabled), t)
 
 
+_SIM_TRUTH = struct.Struct("<BI5d")
+
+
+@dataclass(frozen=True, slots=True)
+class SimTruth:
+    """Full-precision ground truth (type 0xF3, patrolbot extension; docs/architecture.md).
+
+    ``u32 time_us`` (the emulator clock when the cycle was sampled, as the SIP's UCTIME), then
+    little-endian f64 ``x`` m, ``y`` m, ``theta`` rad (in (-pi, pi]), ``v`` m/s, ``w`` rad/s: the
+    true pose and speed in the emulator's world frame. Sent after the SIP (and ENCODER) of every
+    cycle, before SIMSTAT, only to a client that asked with SIM_TRUTH 1; a stock client never does.
+    """
+
+    PTYPE: ClassVar[int] = PacketType.SIM_TRUTH
+
+    time_us: int
+    x: float
+    y: float
+    theta: float
+    v: float = 0.0
+    w: float = 0.0
+
+    def encode(self) -> bytes:
+        try:
+            return _SIM_TRUTH.pack(PacketType.SIM_TRUTH, self.time_us, self.x, self.y, self.theta,
+                                   self.v, self.w)
+        except struct.error:
+            raise ValueError(f"SimTruth: time_us={self.time_us!r} does not fit in u32") from None
+
+    @classmethod
+    def decode(cls, body: bytes) -> Self:
+        if len(body) < _SIM_TRUTH.size or body[0] != PacketType.SIM_TRUTH:
+            raise ProtocolError(f"not a SimTruth (type 0xF3, {_SIM_TRUTH.size} bytes): "
+                                f"{bytes(body[:8]).hex()}")
+        _, t, x, y, th, v, w = _SIM_TRUTH.unpack_from(body)
+        return cls(t, x, y, th, v, w)
+
+
 _STEP_ACK = struct.Struct("<BIB")
 STEP_ACK_REPEAT = 0x01  # StepAck flags bit 0: a cycle run earlier, re-sent (not run again)
 
@@ -672,8 +711,8 @@ class UnknownPacket:
 
 
 ServerPacket = (
-    SyncReply | StandardSip | ConfigPacket | EncoderPacket | SimStat | LockstepAck | StepAck | IoPacket
-    | UnknownPacket
+    SyncReply | StandardSip | ConfigPacket | EncoderPacket | SimStat | LockstepAck | StepAck | SimTruth
+    | IoPacket | UnknownPacket
 )
 
 _DECODERS: dict[int, Callable[[bytes], ServerPacket]] = {
@@ -688,6 +727,7 @@ _DECODERS: dict[int, Callable[[bytes], ServerPacket]] = {
     PacketType.IO: IoPacket.decode,
     PacketType.LOCKSTEP_ACK: LockstepAck.decode,
     PacketType.STEP_ACK: StepAck.decode,
+    PacketType.SIM_TRUTH: SimTruth.decode,
 }
 
 

@@ -65,6 +65,7 @@ class Endpoint:
     #: what the driver asks for when the caller did not say (an emulator offers lockstep and SIMSTAT)
     lockstep_default = False
     sim_stat_default = False
+    sim_truth_default = False  # the emulator's full-precision truth extension (SIM_TRUTH 1)
 
     def __init__(self, address: RobotAddress) -> None:
         self.address = address
