@@ -40,8 +40,9 @@ from patrolbot.telemetry.bus import TelemetryBus
 
 from .deadline import CycleTiming, DeadlineMonitor
 from .laws import Law
-from .laws.base import ControlOutput, State
+from .laws.base import ControlOutput, State, tracking_errors
 from .metrics import MetricsAccumulator
+from .predictor import Predictor
 from .timebase import FrameAligner, TimeBase, anchor_reference
 from .trajectory import Reference, RefSample
 
@@ -70,6 +71,10 @@ class LoopConfig:
     late_s: float = 0.02
     max_dt_factor: float = 2.0  # the law's dt is the robot-time period, at most this many Ts
     resume_s: float = 0.0  # > 0: after a stale state / link loss, wait that long to resume (0: abort)
+    # Latency-aware control (controller/predictor.py): "off", "auto" (estimated online, starting
+    # from predict_prior_s) or a fixed delay in seconds from a SIP's sample to its command acting.
+    predict: str | float = "off"
+    predict_prior_s: float = 0.0
 
     def check(self) -> None:
         if self.pose_source not in POSE_SOURCES:
@@ -84,6 +89,11 @@ class LoopConfig:
             raise ConfigError(f"stale timeout must be > 0 s, got {self.stale_s}")
         if not (math.isfinite(self.resume_s) and self.resume_s >= 0):
             raise ConfigError(f"resume time must be >= 0 s, got {self.resume_s}")
+        if isinstance(self.predict, str):
+            if self.predict not in ("off", "auto"):
+                raise ConfigError(f"predict {self.predict!r}: expected off, auto or a delay in seconds")
+        elif not (math.isfinite(self.predict) and 0.0 <= self.predict <= 0.4):
+            raise ConfigError(f"predict delay must be 0..0.4 s, got {self.predict}")
 
 
 class AbortKind(StrEnum):
@@ -132,6 +142,7 @@ class RunResult:
     degraded: bool = False  # True when the run resumed at least once
     abort: AbortKind | None = None  # why it aborted (None: it did not)
     resteps: int = 0  # lockstep: SIM_STEPs re-sent for a late or lost cycle (each answered, never run twice)
+    predict: dict[str, Any] = field(default_factory=dict)  # the predictor: mode, delay used/estimated
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -148,7 +159,7 @@ class RunResult:
             "anchor": None if self.anchor is None else list(self.anchor),
             "resumes": self.resumes, "outage_s": self.outage_s, "degraded": self.degraded,
             "abort": None if self.abort is None else str(self.abort),
-            "resteps": self.resteps,
+            "resteps": self.resteps, "predict": self.predict,
         }
 
 
@@ -207,6 +218,7 @@ class TrackingLoop:
         self.outage_s = 0.0
         self._host_shift = 0.0  # robot time removed by resumes, also taken off host times for the monitor
         self._ramp: tuple[float, float] | None = None  # (reference t at the resume, ramp length s)
+        self.predictor = Predictor(self.cfg.predict, self.cfg.predict_prior_s)
 
     # ---- the run ---------------------------------------------------------------------------
 
@@ -267,7 +279,20 @@ class TrackingLoop:
             if scale is not None:
                 r = self._scaled(r, *scale)
             dt = min(max(timing.period_s, 0.5 * self.ts), cfg.max_dt_factor * self.ts)
-            out = self.law.step(State(x, y, th, st.v, st.w), r, dt)
+            meas = State(x, y, th, st.v, st.w)
+            if self.predictor.enabled:
+                # the law acts at the state and reference of the moment its command takes effect;
+                # the errors reported (metrics, control/error) stay those of the measured state
+                pred = self.predictor.predict(meas, st.robot_time)
+                r_eff = ref.sample(t + pred.delay_s) if pred.delay_s > 0 else r
+                if scale is not None and pred.delay_s > 0:
+                    r_eff = self._scaled(r_eff, *scale)
+                out = self.law.step(pred.state, r_eff, dt)
+                self.predictor.commanded(st.robot_time, out.v_cmd, out.w_cmd)
+                xe, ye, the = tracking_errors(meas, r)
+                out = dataclasses.replace(out, xe=xe, ye=ye, theta_e=the)
+            else:
+                out = self.law.step(meas, r, dt)
             self._command(out)
             latency = time.monotonic() - st.t
             self.monitor.latency(latency)
@@ -360,6 +385,9 @@ class TrackingLoop:
             a_max = getattr(ref.limits, "a_max", 0.0) or 0.25
             self._ramp = (self._t, max(RESUME_RAMP_MIN_S, 2.0 * abs(r.v) / a_max))
         self.law.reset(st.v, st.w)  # the integrator restarts from the measured velocities
+        # the commands in flight were replaced by the stop: the predictor starts again from what
+        # it had learnt of the delay
+        self.predictor = Predictor(cfg.predict, self.predictor.delay_s or cfg.predict_prior_s)
         self._prev_truth = None
         self._stalled = self._refused = 0
         self.resumes += 1
@@ -499,5 +527,5 @@ class TrackingLoop:
             initial_error=self.cfg.initial_error, settle_s=self.cfg.settle_s, timing=stats,
             interrupted=interrupted, anchor=getattr(self, "anchor_pose", None), trace=self.trace,
             resumes=self.resumes, outage_s=self.outage_s, degraded=self.resumes > 0, abort=kind,
-            resteps=self.robot.health.resteps,
+            resteps=self.robot.health.resteps, predict=self.predictor.describe(),
         )

@@ -119,6 +119,9 @@ def extended_metrics(
         out["sign_changes_w_per_s"] = sign_changes_per_s(w_cmd, ts)
     if v_cmd is not None and vd is not None:
         out["ci_v"] = chattering_index(v_cmd, vd)
+    if v_cmd is not None and w_cmd is not None:
+        out["max_v_cmd"] = _max(np.asarray(v_cmd, dtype=float))
+        out["max_w_cmd"] = _max(np.asarray(w_cmd, dtype=float))
     if saturated is not None:
         s = np.asarray(saturated, dtype=bool)
         out["saturation_share"] = float(np.mean(s)) if len(s) else 0.0

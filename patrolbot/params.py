@@ -46,6 +46,9 @@ class ClientParams:
     rear_bumpers: int = bounded(6, min=0, max=7)
     sonar_count: int = bounded(16, min=0, max=32)
     ticks_mm: float = bounded(134.0, gt=0, unit="ticks/mm")
+    # The predictor's delay from a SIP's sample to its command acting (controller/predictor.py);
+    # null: estimated online from how the SIP velocities answer the commands (--predict auto).
+    control_delay_ms: float | None = bounded(None, min=0, max=400, unit="ms")
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ client:                      # what ARIA keeps in params/patrolbot-sh.p
   rear_bumpers: 6            # Bumpers rear 6
   sonar_count: 16            # 16 sonar (params file)
   ticks_mm: 134              # fallback when CONFIG reports TicksMM 0 (controller-notes.md 4, assumed)
+  control_delay_ms: null     # SIP sample -> command acting, for the predictor; null = estimate online
 
 physical:                    # the paper's Table I
   mass_kg: 46.0

@@ -60,6 +60,13 @@ class LawParams:
     v_max: float = 1.5  # m/s (firmware TransVelMax)
     w_max: float = math.radians(300.0)  # rad/s (firmware RotVelMax)
     wheel_v_max: float = 2.2  # m/s per wheel (ARIA MaxVelocity)
+    # The firmware's acceleration ramps (CONFIG TransAccel/Decel, RotAccel/Decel): a command that
+    # changes faster is not followed, so the laws' commanded accelerations stay within them
+    # (None: no ramp known, only the gains' a_max / alpha_max).
+    accel: float | None = None  # m/s^2, speeding up
+    decel: float | None = None  # m/s^2, slowing down
+    rot_accel: float | None = None  # rad/s^2
+    rot_decel: float | None = None  # rad/s^2
 
     @property
     def alpha(self) -> float:
@@ -70,13 +77,24 @@ class LawParams:
         return self.half_track / (self.wheel_radius * self.inertia)
 
     @classmethod
-    def from_robot(cls, params: object) -> LawParams:
-        """From a `patrolbot.params.RobotParams`."""
+    def from_robot(cls, params: object, config: object = None) -> LawParams:
+        """From a `patrolbot.params.RobotParams`, and the robot's CONFIG packet when it sent one
+        (its current TransVelMax, RotVelMax and ramps win over the parameter set's)."""
         ph, fw, cl = params.physical, params.firmware, params.client  # type: ignore[attr-defined]
+        vals = {"v": fw.trans_vel_max_mm_s, "w": fw.rot_vel_max_deg_s, "a": fw.trans_accel_mm_s2,
+                "d": fw.trans_decel_mm_s2, "ra": fw.rot_accel_deg_s2, "rd": fw.rot_decel_deg_s2}
+        if config is not None:
+            for key, name in (("v", "trans_vel_max"), ("w", "rot_vel_max"), ("a", "trans_accel"),
+                              ("d", "trans_decel"), ("ra", "rot_accel"), ("rd", "rot_decel")):
+                got = getattr(config, name, 0) or 0
+                if got > 0:
+                    vals[key] = got
         return cls(
             wheel_radius=ph.wheel_radius_m, half_track=ph.half_track_m, mass=ph.mass_kg,
-            inertia=ph.inertia_kgm2, v_max=fw.trans_vel_max_mm_s / 1000.0,
-            w_max=math.radians(fw.rot_vel_max_deg_s), wheel_v_max=cl.max_velocity_mm_s / 1000.0,
+            inertia=ph.inertia_kgm2, v_max=vals["v"] / 1000.0, w_max=math.radians(vals["w"]),
+            wheel_v_max=cl.max_velocity_mm_s / 1000.0, accel=vals["a"] / 1000.0,
+            decel=vals["d"] / 1000.0, rot_accel=math.radians(vals["ra"]),
+            rot_decel=math.radians(vals["rd"]),
         )
 
 
@@ -99,6 +117,13 @@ def clip(x: float, lim: float) -> tuple[float, bool]:
     if x < -lim:
         return -lim, True
     return x, False
+
+
+def _ramp(a: float, vel: float, up: float | None, down: float | None) -> tuple[float, bool]:
+    lim = down if (vel > 0 and a < 0) or (vel < 0 and a > 0) else up
+    if lim is None:
+        return a, False
+    return clip(a, lim)
 
 
 def tracking_errors(st: State, ref: RefSample) -> tuple[float, float, float]:
@@ -130,6 +155,15 @@ class CommandShaper:
 
     def reset(self, v0: float, w0: float) -> None:
         self.vc, self.wc = float(v0), float(w0)
+
+    def ramp(self, a_v: float, a_w: float) -> tuple[float, float, bool]:
+        """Clip commanded accelerations to the firmware's ramps (speeding up: accel, slowing
+        down: decel), so the robot can follow every command and the integrator (vc, wc) never
+        runs ahead of it (no wind-up). Returns (a_v, a_w, clipped)."""
+        p = self.p
+        a_v, cv = _ramp(a_v, self.vc, p.accel, p.decel)
+        a_w, cw = _ramp(a_w, self.wc, p.rot_accel, p.rot_decel)
+        return a_v, a_w, cv or cw
 
     def set(self, v: float, w: float) -> tuple[bool, bool]:
         """Take (v, w) as the new command: clip, scale to the wheel limit; returns the two flags."""

@@ -35,6 +35,8 @@ class Kanayama:
         w = ref.w + ref.v * (g.ky * e2 + g.ktheta * math.sin(e3))
         a_v, cav = clip((v - self.cmd.vc) / dt, g.a_max)
         a_w, caw = clip((w - self.cmd.wc) / dt, g.alpha_max)
+        a_v, a_w, cramp = self.cmd.ramp(a_v, a_w)
+        caw = caw or cramp
         vel_clipped, scaled = self.cmd.set(self.cmd.vc + dt * a_v, self.cmd.wc + dt * a_w)
         wr, wl = self.cmd.wheels()
         return ControlOutput(

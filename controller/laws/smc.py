@@ -51,11 +51,12 @@ class SmcCorrected:
         a_w = -f2 - g.q2 * s2 - p2 * sat(s2 / g.phi2)
         a_v, cav = clip(a_v, g.a_max)
         a_w, caw = clip(a_w, g.alpha_max)
+        a_v, a_w, cramp = self.cmd.ramp(a_v, a_w)
         vel_clipped, scaled = self.cmd.set(self.cmd.vc + dt * a_v, self.cmd.wc + dt * a_w)
         wr, wl = self.cmd.wheels()
         return ControlOutput(
             self.cmd.vc, self.cmd.wc, wr, wl, xe, ye, the, s1, s2, a_v, a_w,
-            a_v / self.p.alpha, a_w / self.p.beta, cav or caw, vel_clipped, scaled, cos_clamped,
+            a_v / self.p.alpha, a_w / self.p.beta, cav or caw or cramp, vel_clipped, scaled, cos_clamped,
         )
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from controller.gains import LAW_GAINS, Gains, gains_as_dict
-from controller.laws import LAW_NAMES, Law, make_law
+from controller.laws import LAW_NAMES, Law, LawParams, make_law
 from controller.laws.base import ControlOutput
 from controller.loop import LoopConfig, RunResult, TrackingLoop
 from controller.trajectory import Reference, RobotLimits, load_trajectory
@@ -67,6 +67,7 @@ def run_tracking(
     on_connected: Callable[[Robot], None] | None = None,
     attachments: list[str | os.PathLike[str]] | None = None,
     viz: Any = True,
+    predict: str | float | None = None,
 ) -> RunResult:
     """Track `trajectory` with `controller` on `robot`; returns the RunResult (`.as_dict()` = run --json).
 
@@ -93,18 +94,22 @@ def run_tracking(
     on_cycle(k, state, out): called each cycle after the command; on_connected(robot) once.
     viz: True = the 3D scene records (telemetry.viz) go into the telemetry with the rest; False =
         none; a VizTracker = tell that one (already on the caller's bus) about this run.
+    predict: latency-aware control (controller/predictor.py): "off", "auto" (the delay estimated
+        online) or a delay in SECONDS; None = the default: for smc the robot's
+        client.control_delay_ms (null: auto), off for the other laws (baselines, paper variants).
     Raises ConfigError/UsageError/UnavailableError/IOFailure before the run starts; once it has
     started, every failure ends as `aborted=True` with a `reason` (robot stopped and disabled).
     """
     if controller not in LAW_NAMES:
         raise ConfigError(f"unknown controller {controller!r}: known are {', '.join(LAW_NAMES)}")
     ie = (float(initial_error[0]), float(initial_error[1]), float(initial_error[2]))
-    cfg = LoopConfig(settle_s=settle_s, initial_error=ie,
-                     pose_source=pose_source, command=command, anchor=anchor, stale_s=stale_s, late_s=late_s,
-                     resume_s=resume_s)
-    cfg.check()
     params0 = (robot_params if isinstance(robot_params, RobotParams)
                else load_robot_params(robot_params or "patrolbot"))
+    mode, prior = predict_mode(controller, predict, params0)
+    cfg = LoopConfig(settle_s=settle_s, initial_error=ie,
+                     pose_source=pose_source, command=command, anchor=anchor, stale_s=stale_s, late_s=late_s,
+                     resume_s=resume_s, predict=mode, predict_prior_s=prior)
+    cfg.check()
     files: list[Path] = []
     if isinstance(trajectory, Reference):
         ref, traj_src = trajectory, None
@@ -167,8 +172,8 @@ def run_tracking(
         info = rob.info
         assert info is not None  # connected
         params = rob.params or params0
-        if params is not params0:
-            law = make_law(controller, law.g, params, ts=ref.ts)  # the connected robot's constants
+        # the connected robot's constants, its current speed limits and ramps from CONFIG
+        law = make_law(controller, law.g, LawParams.from_robot(params, info.config), ts=ref.ts)
         if logger is not None:
             _write_metadata(logger, rob, params, ref, traj_src, controller, law, cfg, realtime)
         sink_list: list[Sink] = [logger] if logger is not None else []
@@ -198,6 +203,20 @@ def run_tracking(
             bus.close()
         elif logger is not None:
             logger.close()
+
+
+def predict_mode(controller: str, predict: str | float | None,
+                 params: RobotParams) -> tuple[str | float, float]:
+    """(mode, prior delay s) for the loop: see run_tracking's `predict`."""
+    delay_ms = params.client.control_delay_ms
+    prior = 0.0 if delay_ms is None else delay_ms / 1000.0
+    if predict is None:
+        if controller != "smc":
+            return "off", prior
+        return ("auto" if delay_ms is None else prior), prior
+    if isinstance(predict, str) and predict not in ("off", "auto"):
+        raise ConfigError(f"predict {predict!r}: expected off, auto or a delay in seconds")
+    return predict, prior
 
 
 def _viz_tracker(bus: TelemetryBus | None, viz: Any) -> Any:

@@ -1,0 +1,225 @@
+"""Latency-aware control: predict the state at the moment a command takes effect.
+
+A command computed from the SIP sampled at robot time t acts on the robot only from t + D: the
+SIP's age, the serial line both ways, the firmware's pick-up (a stage-like simulator adds up to a
+whole update step), plus the wheel loops' lag. `Predictor.predict(state, t)` integrates the
+unicycle from the measured state over [t, t + D] with the commands still in flight (each acts D
+after it was sent) and returns the state there; the loop computes the law at that state against
+the reference at t + D. The law itself is untouched (the paper-literal variants stay as printed).
+
+D is fixed (`--predict MS`, or the robot's `client.control_delay_ms`) or estimated online
+(`auto`, `DelayEstimator`): a bank of pure-delay models of the velocity channel, each the command
+history shifted by its D, is scored by how well it matches the SIP velocities (exponentially
+forgotten squared error, v and w together); the best one names D. On a plant with a first-order
+velocity lag tau the best pure delay is about D + tau, which is what a predictor of the pose needs
+for the smooth commands of a tracking run. Pure numerics: no clock, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .laws.base import State
+
+GRID_S = 0.01  # the models' time grid
+MAX_DELAY_S = 0.4  # the longest delay the estimator considers
+FORGET_S = 8.0  # the error memory of the estimator (robot time)
+MIN_EXCITATION = 0.05  # sum of |command changes| (m/s + rad/s) before the estimate is trusted
+SWITCH_RATIO = 0.85  # a new best model must score this much better than the current one
+SIGMA_V = 0.005  # m/s, weights of the two channels in the score
+SIGMA_W = 0.01  # rad/s
+PREDICT_MODES = ("off", "auto")
+
+
+def parse_predict(text: str | float | None) -> str | float | None:
+    """'off' | 'auto' | milliseconds (a number) -> 'off' | 'auto' | seconds; None stays None.
+
+    ValueError for anything else (the CLI turns it into a UsageError)."""
+    if text is None:
+        return None
+    if isinstance(text, int | float) and not isinstance(text, bool):
+        ms = float(text)
+    else:
+        s = str(text).strip().lower()
+        if s in PREDICT_MODES:
+            return s
+        try:
+            ms = float(s.removesuffix("ms"))
+        except ValueError:
+            raise ValueError(f"--predict {text!r}: expected off, auto or a delay in ms (e.g. 120)") from None
+    if not (math.isfinite(ms) and 0.0 <= ms <= MAX_DELAY_S * 1000.0):
+        raise ValueError(f"--predict {text!r}: the delay must be 0..{MAX_DELAY_S * 1000:.0f} ms")
+    return ms / 1000.0
+
+
+class _CommandHistory:
+    """The commands sent (robot time, v, w), held between sends, read on the GRID_S grid."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self.v = np.zeros(size)
+        self.w = np.zeros(size)
+        self.last_n: int | None = None  # grid index written up to
+        self.cur = (0.0, 0.0)
+        self.sends: list[tuple[float, float, float]] = []  # (t, v, w), the recent ones
+
+    def fill_to(self, n: int) -> None:
+        """Hold the current command on the grid up to index n."""
+        if self.last_n is None:
+            self.v[:] = self.cur[0]
+            self.w[:] = self.cur[1]
+            self.last_n = n
+            return
+        for m in range(self.last_n + 1, n + 1):
+            self.v[m % self.size] = self.cur[0]
+            self.w[m % self.size] = self.cur[1]
+        self.last_n = max(self.last_n, n)
+
+    def send(self, t: float, v: float, w: float) -> None:
+        n = _grid(t)
+        self.fill_to(n - 1)
+        self.cur = (v, w)
+        self.fill_to(n)
+        self.v[n % self.size], self.w[n % self.size] = v, w
+        self.sends.append((t, v, w))
+        horizon = t - 2.0 * MAX_DELAY_S
+        while len(self.sends) > 2 and self.sends[1][0] < horizon:
+            self.sends.pop(0)
+
+    def at(self, t: float) -> tuple[float, float]:
+        """The command in force at robot time t (the last one sent at or before t)."""
+        cur = None
+        for ts, v, w in self.sends:
+            if ts <= t + 1e-9:
+                cur = (v, w)
+            else:
+                break
+        if cur is None:
+            return self.sends[0][1:] if self.sends else self.cur
+        return cur
+
+
+def _grid(t: float) -> int:
+    return int(math.floor(t / GRID_S + 0.5))
+
+
+class DelayEstimator:
+    """Which pure delay D makes the sent commands best explain the measured velocities."""
+
+    def __init__(self, prior_s: float = 0.0, max_delay_s: float = MAX_DELAY_S, forget_s: float = FORGET_S):
+        self.delays = np.arange(0, int(round(max_delay_s / GRID_S)) + 1)  # in grid steps
+        self.forget_s = forget_s
+        self.cost = np.zeros(len(self.delays))
+        self.hist = _CommandHistory(len(self.delays) + 64)
+        self.best = int(round(prior_s / GRID_S))
+        self.best = max(0, min(self.best, len(self.delays) - 1))
+        self.excitation = 0.0
+        self.samples = 0
+        self._last_t: float | None = None
+        self._last_cmd: tuple[float, float] | None = None
+
+    @property
+    def delay_s(self) -> float:
+        return float(self.delays[self.best]) * GRID_S
+
+    @property
+    def trusted(self) -> bool:
+        return self.excitation >= MIN_EXCITATION and self.samples >= 20
+
+    def observe(self, t: float, v: float, w: float) -> None:
+        """The measured velocities of the state sampled at robot time t."""
+        n = _grid(t)
+        h = self.hist
+        if h.last_n is None:
+            h.cur = (v, w)
+            h.fill_to(n)
+        else:
+            h.fill_to(n)
+            # Model d predicts v(t) = command in force at t - d: the grid value at n - d - 1
+            # (a command sent at grid m acts on the interval after m + d).
+            idx = (n - 1 - self.delays) % h.size
+            ev = (h.v[idx] - v) / SIGMA_V
+            ew = (h.w[idx] - w) / SIGMA_W
+            dt = 0.1 if self._last_t is None else max(1e-3, t - self._last_t)
+            lam = math.exp(-dt / self.forget_s)
+            self.cost = lam * self.cost + ev * ev + ew * ew
+            self.samples += 1
+            if self.trusted:
+                cand = int(np.argmin(self.cost))
+                if self.cost[cand] < SWITCH_RATIO * self.cost[self.best]:
+                    self.best = cand
+        self._last_t = t
+
+    def commanded(self, t: float, v: float, w: float) -> None:
+        """The command sent in answer to the state of robot time t."""
+        if self._last_cmd is not None:
+            self.excitation += abs(v - self._last_cmd[0]) + abs(w - self._last_cmd[1])
+        self._last_cmd = (v, w)
+        self.hist.send(t, v, w)
+
+
+@dataclass(frozen=True)
+class Prediction:
+    state: State  # the predicted state at t + delay
+    t: float  # t + delay (robot time)
+    delay_s: float
+
+
+class Predictor:
+    """`mode`: 'off', 'auto' (estimated online from `prior_s`) or a fixed delay in seconds."""
+
+    def __init__(self, mode: str | float = "auto", prior_s: float = 0.0):
+        if isinstance(mode, str) and mode not in PREDICT_MODES:
+            raise ValueError(f"predict mode {mode!r}: expected off, auto or seconds")
+        self.mode = mode
+        self.estimator = DelayEstimator(prior_s if mode == "auto" else 0.0)
+        self.fixed = float(mode) if not isinstance(mode, str) else (prior_s if mode == "auto" else 0.0)
+        self.delays: list[float] = []  # the delay used at each cycle
+
+    @property
+    def enabled(self) -> bool:
+        return self.mode != "off"
+
+    @property
+    def delay_s(self) -> float:
+        if self.mode == "off":
+            return 0.0
+        if self.mode == "auto":
+            return self.estimator.delay_s
+        return self.fixed
+
+    def describe(self) -> dict[str, object]:
+        d = self.delays
+        return {"mode": self.mode if isinstance(self.mode, str) else "fixed",
+                "delay_ms": round(self.delay_s * 1000.0, 1),
+                "estimated_delay_ms": round(self.estimator.delay_s * 1000.0, 1),
+                "estimate_trusted": self.estimator.trusted,
+                "mean_delay_ms": round(1000.0 * sum(d) / len(d), 1) if d else None}
+
+    def predict(self, st: State, t: float) -> Prediction:
+        """Observe the state sampled at t; return the state when a command sent now takes effect."""
+        self.estimator.observe(t, st.v, st.w)
+        D = self.delay_s
+        self.delays.append(D)
+        if D < 0.5 * GRID_S or not self.estimator.hist.sends:
+            return Prediction(st, t, 0.0)
+        hist = self.estimator.hist
+        x, y, th = st.x, st.y, st.theta
+        steps = max(1, int(math.ceil(D / GRID_S - 1e-9)))
+        h = D / steps
+        v = w = 0.0
+        for i in range(steps):
+            # the command in force over [s, s + h] was sent at s - D (midpoint rule on the pose)
+            v, w = hist.at(t + (i + 0.5) * h - D)
+            thm = th + 0.5 * h * w
+            x += h * v * math.cos(thm)
+            y += h * v * math.sin(thm)
+            th += h * w
+        v, w = hist.at(t - 1e-6)  # the velocity the robot will have when the new command starts
+        return Prediction(State(x, y, th, v, w), t + D, D)
+
+    def commanded(self, t: float, v: float, w: float) -> None:
+        self.estimator.commanded(t, v, w)
