@@ -8,11 +8,13 @@ after it was sent) and returns the state there; the loop computes the law at tha
 the reference at t + D. The law itself is untouched (the paper-literal variants stay as printed).
 
 D is fixed (`--predict MS`, or the robot's `client.control_delay_ms`) or estimated online
-(`auto`, `DelayEstimator`): a bank of pure-delay models of the velocity channel, each the command
-history shifted by its D, is scored by how well it matches the SIP velocities (exponentially
+(`auto`, `DelayEstimator`): a bank of pure-delay models of the velocity channels, each the command
+history shifted by its D, is scored by how well it matches the motion the SIPs report (exponentially
 forgotten squared error, v and w together); the best one names D. On a plant with a first-order
 velocity lag tau the best pure delay is about D + tau, which is what a predictor of the pose needs
-for the smooth commands of a tracking run. Pure numerics: no clock, no I/O.
+for the smooth commands of a tracking run. The models are scored on the pose increments between
+SIPs (distance along the heading, turn), which integrate the velocity over the whole period, so
+delays shorter than a period are told apart. Pure numerics: no clock, no I/O.
 """
 
 from __future__ import annotations
@@ -56,15 +58,20 @@ def parse_predict(text: str | float | None) -> str | float | None:
 
 
 class _CommandHistory:
-    """The commands sent (robot time, v, w), held between sends, read on the GRID_S grid."""
+    """The commands sent, as the velocity they ask for on the GRID_S grid.
 
-    def __init__(self, size: int) -> None:
+    A law's command is its integrator state: the velocity at the end of the coming period, the
+    velocity ramping there from the previous command over one period (the plant the laws are
+    designed on, notes 2.3). So each command is written as that ramp, then held."""
+
+    def __init__(self, size: int, ts: float) -> None:
         self.size = size
+        self.ramp_n = max(1, int(round(ts / GRID_S)))
         self.v = np.zeros(size)
         self.w = np.zeros(size)
-        self.last_n: int | None = None  # grid index written up to
+        self.last_n: int | None = None  # grid index written up to (the ramp may run ahead of now)
         self.cur = (0.0, 0.0)
-        self.sends: list[tuple[float, float, float]] = []  # (t, v, w), the recent ones
+        self.sent = False
 
     def fill_to(self, n: int) -> None:
         """Hold the current command on the grid up to index n."""
@@ -81,25 +88,20 @@ class _CommandHistory:
     def send(self, t: float, v: float, w: float) -> None:
         n = _grid(t)
         self.fill_to(n - 1)
+        v0, w0 = self.cur
+        k = self.ramp_n
+        for i in range(k):
+            f = (i + 0.5) / k
+            self.v[(n + i) % self.size] = v0 + f * (v - v0)
+            self.w[(n + i) % self.size] = w0 + f * (w - w0)
         self.cur = (v, w)
-        self.fill_to(n)
-        self.v[n % self.size], self.w[n % self.size] = v, w
-        self.sends.append((t, v, w))
-        horizon = t - 2.0 * MAX_DELAY_S
-        while len(self.sends) > 2 and self.sends[1][0] < horizon:
-            self.sends.pop(0)
+        self.last_n = n + k - 1
+        self.sent = True
 
     def at(self, t: float) -> tuple[float, float]:
-        """The command in force at robot time t (the last one sent at or before t)."""
-        cur = None
-        for ts, v, w in self.sends:
-            if ts <= t + 1e-9:
-                cur = (v, w)
-            else:
-                break
-        if cur is None:
-            return self.sends[0][1:] if self.sends else self.cur
-        return cur
+        """The velocity the commands ask for at robot time t (t not after the last write)."""
+        m = int(math.floor(t / GRID_S + 1e-9)) % self.size
+        return float(self.v[m]), float(self.w[m])
 
 
 def _grid(t: float) -> int:
@@ -109,16 +111,18 @@ def _grid(t: float) -> int:
 class DelayEstimator:
     """Which pure delay D makes the sent commands best explain the measured velocities."""
 
-    def __init__(self, prior_s: float = 0.0, max_delay_s: float = MAX_DELAY_S, forget_s: float = FORGET_S):
+    def __init__(self, prior_s: float = 0.0, max_delay_s: float = MAX_DELAY_S, forget_s: float = FORGET_S,
+                 ts: float = 0.1):
         self.delays = np.arange(0, int(round(max_delay_s / GRID_S)) + 1)  # in grid steps
         self.forget_s = forget_s
         self.cost = np.zeros(len(self.delays))
-        self.hist = _CommandHistory(len(self.delays) + 64)
+        self.hist = _CommandHistory(len(self.delays) + 4 * int(round(ts / GRID_S)) + 16, ts)
         self.best = int(round(prior_s / GRID_S))
         self.best = max(0, min(self.best, len(self.delays) - 1))
         self.excitation = 0.0
         self.samples = 0
         self._last_t: float | None = None
+        self._last_pose: tuple[float, float, float] | None = None
         self._last_cmd: tuple[float, float] | None = None
 
     @property
@@ -129,29 +133,38 @@ class DelayEstimator:
     def trusted(self) -> bool:
         return self.excitation >= MIN_EXCITATION and self.samples >= 20
 
-    def observe(self, t: float, v: float, w: float) -> None:
-        """The measured velocities of the state sampled at robot time t."""
+    def observe(self, t: float, st: State) -> None:
+        """The state sampled at robot time t: how far it moved and turned since the last one,
+        against what each model's delayed commands would have moved it (a pose increment
+        integrates the velocity continuously, so a delay shorter than the period shows too)."""
         n = _grid(t)
         h = self.hist
-        if h.last_n is None:
-            h.cur = (v, w)
+        if h.last_n is None or self._last_pose is None:
+            h.cur = (st.v, st.w)
             h.fill_to(n)
         else:
             h.fill_to(n)
-            # Model d predicts v(t) = command in force at t - d: the grid value at n - d - 1
-            # (a command sent at grid m acts on the interval after m + d).
-            idx = (n - 1 - self.delays) % h.size
-            ev = (h.v[idx] - v) / SIGMA_V
-            ew = (h.w[idx] - w) / SIGMA_W
-            dt = 0.1 if self._last_t is None else max(1e-3, t - self._last_t)
-            lam = math.exp(-dt / self.forget_s)
-            self.cost = lam * self.cost + ev * ev + ew * ew
-            self.samples += 1
-            if self.trusted:
-                cand = int(np.argmin(self.cost))
-                if self.cost[cand] < SWITCH_RATIO * self.cost[self.best]:
-                    self.best = cand
+            n0 = _grid(self._last_t or t)
+            if n > n0:
+                x0, y0, th0 = self._last_pose
+                mid = th0 + 0.5 * math.remainder(st.theta - th0, 2 * math.pi)
+                ds = math.cos(mid) * (st.x - x0) + math.sin(mid) * (st.y - y0)
+                dth = math.remainder(st.theta - th0, 2 * math.pi)
+                # model d: the command in force on grid interval (m, m+1] is the one written at m - d
+                idx = (np.arange(n0, n)[:, None] - self.delays[None, :]) % h.size
+                span = (t - self._last_t) if self._last_t is not None else (n - n0) * GRID_S
+                scale = span / (n - n0)
+                es = (h.v[idx].sum(axis=0) * scale - ds) / (SIGMA_V * span)
+                ew = (h.w[idx].sum(axis=0) * scale - dth) / (SIGMA_W * span)
+                lam = math.exp(-span / self.forget_s)
+                self.cost = lam * self.cost + es * es + ew * ew
+                self.samples += 1
+                if self.trusted:
+                    cand = int(np.argmin(self.cost))
+                    if self.cost[cand] < SWITCH_RATIO * self.cost[self.best]:
+                        self.best = cand
         self._last_t = t
+        self._last_pose = (st.x, st.y, st.theta)
 
     def commanded(self, t: float, v: float, w: float) -> None:
         """The command sent in answer to the state of robot time t."""
@@ -201,10 +214,10 @@ class Predictor:
 
     def predict(self, st: State, t: float) -> Prediction:
         """Observe the state sampled at t; return the state when a command sent now takes effect."""
-        self.estimator.observe(t, st.v, st.w)
+        self.estimator.observe(t, st)
         D = self.delay_s
         self.delays.append(D)
-        if D < 0.5 * GRID_S or not self.estimator.hist.sends:
+        if D < 0.5 * GRID_S or not self.estimator.hist.sent:
             return Prediction(st, t, 0.0)
         hist = self.estimator.hist
         x, y, th = st.x, st.y, st.theta
@@ -212,13 +225,13 @@ class Predictor:
         h = D / steps
         v = w = 0.0
         for i in range(steps):
-            # the command in force over [s, s + h] was sent at s - D (midpoint rule on the pose)
+            # the velocity asked for at s - D is the robot's at s (midpoint rule on the pose)
             v, w = hist.at(t + (i + 0.5) * h - D)
             thm = th + 0.5 * h * w
             x += h * v * math.cos(thm)
             y += h * v * math.sin(thm)
             th += h * w
-        v, w = hist.at(t - 1e-6)  # the velocity the robot will have when the new command starts
+        v, w = hist.cur  # the velocity the robot will have when the new command starts
         return Prediction(State(x, y, th, v, w), t + D, D)
 
     def commanded(self, t: float, v: float, w: float) -> None:

@@ -122,3 +122,59 @@ def run(law, ref: Reference, plant, settle: float = 5.0, initial_error=(0.0, 0.0
             rec[key][k] = val
         plant.advance(out, ref.ts)
     return rec
+
+
+@dataclass
+class DelayedPlant(IdealPlant):
+    """The ideal unicycle, but each command acts `delay` seconds after it was given: the law's
+    accelerations reach the robot late (a stage update step, a serial line, a firmware pick-up)."""
+
+    delay: float = 0.1
+    t: float = 0.0
+    _queue: list = field(default_factory=list)  # (time it acts from, a_v, a_w)
+
+    def advance(self, out: ControlOutput, dt: float) -> None:
+        self._queue.append((self.t + self.delay, out.a_v, out.a_w))
+        h = dt / self.substeps
+        for _ in range(self.substeps):
+            tm = self.t + 0.5 * h
+            a_v = a_w = 0.0
+            for te, av, aw in self._queue:
+                if te <= tm + 1e-12:
+                    a_v, a_w = av, aw
+            vm, wm = self.v + 0.5 * h * a_v, self.w + 0.5 * h * a_w
+            thm = self.theta + 0.5 * h * wm
+            self.x += h * vm * math.cos(thm)
+            self.y += h * vm * math.sin(thm)
+            self.theta += h * wm
+            self.v += h * a_v
+            self.w += h * a_w
+            self.t += h
+        while len(self._queue) > 1 and self._queue[1][0] <= self.t:
+            self._queue.pop(0)
+
+
+def run_predicted(law, ref: Reference, plant, predictor, settle: float = 5.0,
+                  initial_error=(0.0, 0.0, 0.0)) -> dict[str, np.ndarray]:
+    """`run` with a `controller.predictor.Predictor` in the loop, as controller/loop.py does it:
+    the law at the predicted state against the reference at t + delay; errors of the real state."""
+    from controller.laws import tracking_errors
+
+    place(plant, ref, initial_error)
+    st = plant.state()
+    law.reset(st.v, st.w)
+    n = int(round((ref.duration + settle) / ref.ts)) + 1
+    keys = ("t", "xe", "ye", "the", "v_cmd", "w_cmd", "vd", "wd", "delay")
+    rec = {k: np.zeros(n) for k in keys}
+    for k in range(n):
+        t = k * ref.ts
+        st = plant.state()
+        r = ref.sample(t)
+        p = predictor.predict(st, t)
+        out = law.step(p.state, ref.sample(t + p.delay_s) if p.delay_s > 0 else r, ref.ts)
+        predictor.commanded(t, out.v_cmd, out.w_cmd)
+        xe, ye, the = tracking_errors(st, r)
+        for key, val in zip(keys, (t, xe, ye, the, out.v_cmd, out.w_cmd, r.v, r.w, p.delay_s)):
+            rec[key][k] = val
+        plant.advance(out, ref.ts)
+    return rec

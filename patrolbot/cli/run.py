@@ -55,6 +55,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="pose from the SIP odometry (default) or the encoder-tick estimator")
     p.add_argument("--command", dest="command_mode", choices=("vel", "vel2"), default="vel",
                    help="VEL + RVEL (default) or VEL2 wheel speeds from (30)")
+    p.add_argument("--predict", default=None, metavar="off|auto|MS",
+                   help="latency-aware control: predict the state at the moment the command takes "
+                        "effect, over a delay estimated online (auto), fixed (MS milliseconds) or not "
+                        "at all (off); default: smc uses the robot's client.control_delay_ms (null: "
+                        "auto), the other controllers off")
     p.add_argument("--settle", type=float, default=5.0, metavar="S",
                    help="keep tracking S seconds after the reference ends (default 5)")
     p.add_argument("--log", metavar="FILE.mcap", help="write an MCAP log of the run")
@@ -119,6 +124,12 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.resume) and args.resume >= 0):
         raise UsageError(f"--resume must be >= 0 seconds, got {args.resume}")
     ie = parse_initial_error(args.initial_error)
+    from controller.predictor import parse_predict
+
+    try:
+        args.predict_mode = parse_predict(args.predict)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     from ._foxglove import foxglove_from_args
 
     fox = foxglove_from_args(args)  # a taken port fails now (69), before the robot is opened
@@ -153,7 +164,7 @@ def _run(args: argparse.Namespace, ie: tuple[float, float, float], fox: Any) -> 
         sim_overrides=args.sim_set or None, log_path=log_path, sinks=sinks,
         robot_params=args.robot_params, robot_id=args.robot_id, baud=args.baud,
         connect_timeout_s=args.timeout, link_timeout_s=args.link_timeout, stale_s=args.stale,
-        resume_s=args.resume,
+        resume_s=args.resume, predict=args.predict_mode,
         anchor=not args.no_anchor)
 
 
@@ -190,6 +201,15 @@ def format_result(out: dict[str, Any], paper: bool = True) -> str:
         status += f" (degraded: {out['resumes']} resume(s), {out.get('outage_s', 0):.2f} s lost)"
     lines.append(f"{status}; {out.get('cycles')} cycles, {out.get('duration_s', 0):.1f} s trajectory time, "
                  f"{out.get('late')} late, {out.get('missed')} missed, {out.get('wall_s', 0):.2f} s wall")
+    ext, pred = out.get("extended") or {}, out.get("predict") or {}
+    if ext.get("ci_w") is not None:
+        extra = f"chattering index ci_w {ext['ci_w']:.2f} (TV(ω_cmd)/TV(ω_d))"
+        if ext.get("max_v_cmd") is not None:
+            extra += f"; max |v_cmd| {ext['max_v_cmd']:.3f} m/s, max |ω_cmd| {ext['max_w_cmd']:.3f} rad/s"
+        lines.append(extra)
+    if pred:
+        lines.append(f"predictor: {pred.get('mode')}, delay {pred.get('delay_ms')} ms"
+                     + (" (estimated)" if pred.get("mode") == "auto" else ""))
     if out.get("log"):
         lines.append(f"log: {out['log']}")
     return "\n".join(lines)
