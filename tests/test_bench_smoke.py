@@ -74,12 +74,13 @@ def test_cycle(capsys):
 @pytest.mark.slow
 def test_tracking(capsys):
     r = _bench(capsys, "tracking", "--quick", "--json")
-    runs = {(x["condition"], x["controller"]): x for x in r["runs"]}
-    assert len(runs) == 6 and r["paper_table2"]["max_xe_m"] == 0.034
-    smc = runs[("nominal", "smc")]
-    assert smc["within_paper_bar"] and smc["truth_metrics"] is not None
-    assert runs[("init (0.3, 0.3, 0)", "smc")]["metrics"]["convergence_s"] < 10
-    assert runs[("nominal", "smc-paper")]["metrics"]["max_xe_m"] > 0.5  # the literal law diverges
+    runs = {(x["scenario"], x["controller"], bool(any(x["initial_error"]))): x for x in r["runs"]}
+    assert len(runs) == 12 and r["paper_table2"]["max_xe_m"] == 0.034
+    smc = runs[("stage", "smc", False)]
+    assert smc["passed"] and smc["truth_metrics"] is not None and smc["predict"]["mode"] == "auto"
+    assert runs[("stage", "smc-nopred", False)]["predict"]["mode"] == "off"
+    assert runs[("nominal", "smc", True)]["metrics"]["convergence_s"] < 10
+    assert r["acceptance"]["checked"] == 4  # smc: fig5 nominal, stage, and their recoveries
 
 
 @pytest.mark.slow

@@ -1,7 +1,15 @@
-"""`tracking`: the controller-notes section 5 suite through the full stack, beside the paper's Table II.
+"""`tracking`: the issue-12 matrix through the full stack, beside the paper's Table II.
 
-Every run is `run_tracking("sim://SCENARIO", ...)` in lockstep (an in-process emulator over a real
-TCP socket, ground truth from SIMSTAT). Runs are spread over worker processes, one per core.
+Scenarios x trajectories x controllers, every run `run_tracking("sim://SCENARIO", ...)` in
+lockstep (an in-process emulator over a real TCP socket, or a pty opened as a serial port for
+serial-9600; ground truth from the SimTruth extension), plus the Fig. 9 recovery from
+(0.3, 0.3, 0) on nominal and stage. Runs are spread over worker processes, one per core.
+
+Acceptance (issue 12, against the estimated pose):
+* fig5, every scenario, smc (predictor on): every Table II figure <= 50 % of the paper's worst
+  case; commanded |v|, |w| within the robot's limits; chattering index ci_w <= 2.0;
+* recovery from (0.3, 0.3, 0), smc, nominal and stage: within 5 cm / 5 deg in <= 4 s;
+* every other run: no divergence (completed, position errors below 0.5 m).
 """
 
 from __future__ import annotations
@@ -13,75 +21,123 @@ from typing import Any
 
 from .common import md_table
 
-TRAJECTORIES = ("fig5", "circle", "figure8", "rounded-square")
-CONDITIONS = {  # id -> (scenario, initial error)
-    "nominal": ("nominal", (0.0, 0.0, 0.0)),
-    "case B": ("case-b", (0.0, 0.0, 0.0)),
-    "slip 1 %": ("slip", (0.0, 0.0, 0.0)),
-    "latency 30 ms": ("latency", (0.0, 0.0, 0.0)),
-    "init (0.3, 0.3, 0)": ("nominal", (0.3, 0.3, 0.0)),
-}
-CONTROLLERS = {"smc": "corrected SMC", "kanayama": "Kanayama", "smc-paper": "paper-literal"}
+SCENARIOS = ("nominal", "case-b", "slip", "latency", "stage", "serial-9600", "mismatch", "corners")
+TRAJECTORIES = ("fig5", "fig5-fast", "circle", "figure8", "rounded-square")
+# id -> (law, predict): the corrected SMC with its default predictor (auto), without it, Kanayama
+CONTROLLERS: dict[str, tuple[str, str | None]] = {
+    "smc": ("smc", None), "smc-nopred": ("smc", "off"), "kanayama": ("kanayama", None)}
+LABELS = {"smc": "SMC (predictor)", "smc-nopred": "SMC, no predictor", "kanayama": "Kanayama"}
+RECOVERY = (0.3, 0.3, 0.0)
+RECOVERY_SCENARIOS = ("nominal", "stage")
 METRICS = (("max|xe| m", "max_xe_m", "{:.4f}"), ("RMS xe m", "rms_xe_m", "{:.4f}"),
            ("max|ye| m", "max_ye_m", "{:.4f}"), ("RMS ye m", "rms_ye_m", "{:.4f}"),
            ("max|θe| °", "max_theta_e_deg", "{:.2f}"), ("RMS θe rad", "rms_theta_e_rad", "{:.4f}"),
            ("t_c s", "convergence_s", "{:.1f}"))
-PAPER_RECOVERY_S = 10.0  # Fig. 9: about 10 s from (0.3, 0.3, 0)
-QUICK = (("fig5",), ("nominal", "init (0.3, 0.3, 0)"))
+FRACTION = 0.5  # of the paper's bar, fig5
+CI_MAX = 2.0
+RECOVERY_MAX_S = 4.0
+DIVERGED_M = 0.5
+QUICK = (("fig5",), ("nominal", "stage"))
 
 
-def _one(job: tuple[str, str, str]) -> dict[str, Any]:
-    """One run (in a worker process): metrics vs the estimate and vs ground truth."""
+def _one(job: tuple[str, str, str, tuple[float, float, float]]) -> dict[str, Any]:
+    """One run (in a worker process)."""
     from ..app.runner import run_tracking
+    from ..params import load_robot_params
 
-    traj, cond, ctrl = job
-    scenario, ie = CONDITIONS[cond]
-    r = run_tracking("sim://" + scenario, traj, controller=ctrl, initial_error=ie)
-    return {"trajectory": traj, "condition": cond, "controller": ctrl, "metrics": r.metrics,
-            "truth_metrics": r.truth_metrics, "aborted": r.aborted, "reason": r.reason,
-            "cycles": r.cycles, "wall_s": round(r.wall_s, 3)}
+    traj, scenario, ctrl, ie = job
+    law, predict = CONTROLLERS[ctrl]
+    r = run_tracking("sim://" + scenario, traj, controller=law, predict=predict, initial_error=ie,
+                     viz=False)
+    fw = load_robot_params("patrolbot").firmware
+    ext = r.extended or {}
+    return {"trajectory": traj, "scenario": scenario, "controller": ctrl, "initial_error": list(ie),
+            "metrics": r.metrics, "truth_metrics": r.truth_metrics, "aborted": r.aborted,
+            "reason": r.reason, "cycles": r.cycles, "wall_s": round(r.wall_s, 3),
+            "ci_w": ext.get("ci_w"), "max_v_cmd": ext.get("max_v_cmd"), "max_w_cmd": ext.get("max_w_cmd"),
+            "v_limit": fw.trans_vel_max_mm_s / 1000.0,
+            "w_limit": fw.rot_vel_max_deg_s * 3.141592653589793 / 180.0,
+            "predict": r.predict}
+
+
+def jobs(quick: bool = False) -> list[tuple[str, str, str, tuple[float, float, float]]]:
+    trajs, scens = QUICK if quick else (TRAJECTORIES, SCENARIOS)
+    out = [(t, s, c, (0.0, 0.0, 0.0)) for t in trajs for s in scens for c in CONTROLLERS]
+    out += [("fig5", s, c, RECOVERY) for s in RECOVERY_SCENARIOS for c in CONTROLLERS]
+    return out
+
+
+def judge(r: dict[str, Any]) -> dict[str, Any]:
+    """The acceptance checks that apply to one run: {name: bool}; `gated` says if they count."""
+    from controller.metrics import PAPER_BAR
+
+    m = r["metrics"] or {}
+    checks: dict[str, bool] = {}
+    pos = max(m.get("max_xe_m") or 0.0, m.get("max_ye_m") or 0.0)
+    checks["no_divergence"] = not r["aborted"] and pos < DIVERGED_M
+    gated = r["controller"] == "smc"
+    if any(r["initial_error"]):
+        tc = m.get("convergence_s")
+        checks["recovery_le_4s"] = tc is not None and tc <= RECOVERY_MAX_S
+    elif r["trajectory"] == "fig5":
+        for k, bar in PAPER_BAR.items():
+            checks[f"{k}_le_half_bar"] = m.get(k) is not None and m[k] <= FRACTION * bar
+        checks["within_limits"] = (r["max_v_cmd"] is not None and r["max_v_cmd"] <= r["v_limit"] + 1e-9
+                                   and r["max_w_cmd"] <= r["w_limit"] + 1e-9)
+        checks["ci_w_le_2"] = r["ci_w"] is not None and r["ci_w"] <= CI_MAX
+    else:
+        gated = True  # no divergence counts for every law on the other trajectories
+    return {"checks": checks, "gated": gated, "passed": all(checks.values())}
 
 
 def run(quick: bool = False, workers: int | None = None, **_: Any) -> dict[str, Any]:
     from controller.metrics import PAPER_BAR
 
-    trajs, conds = QUICK if quick else (TRAJECTORIES, tuple(CONDITIONS))
-    jobs = [(t, c, k) for t in trajs for c in conds for k in CONTROLLERS]
-    n = workers or max(1, min(len(jobs), os.cpu_count() or 1))
+    js = jobs(quick)
+    n = workers or max(1, min(len(js), os.cpu_count() or 1))
     # spawn: never fork a process that may already run Zenoh's threads (bench all)
     with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn")) as pool:
-        runs = list(pool.map(_one, jobs))
+        runs = list(pool.map(_one, js))
     for r in runs:
-        m = r["metrics"] or {}
-        if CONDITIONS[r["condition"]][1] != (0.0, 0.0, 0.0):  # Fig. 9: judged by the recovery time
-            tc = m.get("convergence_s")
-            r["within_paper_bar"] = tc is not None and tc <= PAPER_RECOVERY_S
-        else:
-            r["within_paper_bar"] = all(m.get(k) is not None and m[k] <= bar for k, bar in PAPER_BAR.items())
-    return {"paper_table2": dict(PAPER_BAR), "paper_recovery_s": PAPER_RECOVERY_S, "runs": runs,
-            "within_paper_bar": {k: sum(1 for r in runs if r["controller"] == k and r["within_paper_bar"])
-                                 for k in CONTROLLERS},
-            "runs_per_controller": len(runs) // len(CONTROLLERS)}
+        r.update(judge(r))
+    gated = [r for r in runs if r["gated"]]
+    failed = [f"{r['trajectory']}/{r['scenario']}/{r['controller']}"
+              + ("/recovery" if any(r["initial_error"]) else "") + ": "
+              + ", ".join(k for k, v in r["checks"].items() if not v)
+              for r in gated if not r["passed"]]
+    return {"paper_table2": dict(PAPER_BAR), "fraction": FRACTION, "ci_max": CI_MAX,
+            "recovery_max_s": RECOVERY_MAX_S, "runs": runs,
+            "acceptance": {"checked": len(gated), "passed": len(gated) - len(failed), "failed": failed,
+                           "all_passed": not failed}}
 
 
 def _cell(r: dict[str, Any], key: str, spec: str) -> str:
     est = (r["metrics"] or {}).get(key)
-    tru = (r["truth_metrics"] or {}).get(key)
-    e = "-" if est is None else spec.format(est)
-    return e if tru is None else f"{e} ({spec.format(tru)})"
+    return "-" if est is None else spec.format(est)
 
 
 def table(res: dict[str, Any]) -> str:
-    hdr = ["trajectory", "condition", "controller", *(m[0] for m in METRICS), "≤ bar"]
+    hdr = ["trajectory", "scenario", "start", "controller", *(m[0] for m in METRICS), "ci_w",
+           "max v_cmd", "D ms", "truth max|θe| °", "pass"]
     paper = res["paper_table2"]
-    rows: list[list[Any]] = [["**paper Table II**", "worst of 8 runs", "SMC (real robot)",
-                              *(spec.format(paper[k]) if k in paper else f"≈ {res['paper_recovery_s']:.0f}"
-                                for _, k, spec in METRICS), ""]]
-    for r in res["runs"]:
-        rows.append([r["trajectory"], r["condition"], CONTROLLERS[r["controller"]],
-                     *(_cell(r, k, spec) for _, k, spec in METRICS),
-                     ("yes" if r["within_paper_bar"] else "no") + (" (aborted)" if r["aborted"] else "")])
-    summary = ", ".join(f"{CONTROLLERS[k]} {v}/{res['runs_per_controller']}"
-                        for k, v in res["within_paper_bar"].items())
-    return (md_table(hdr, rows) + "\n\nestimate (ground truth); t_c = time to stay within 5 cm / 5°. "
-            f"Within the bar: {summary}")
+    rows: list[list[Any]] = [["**paper Table II**", "real robot", "", "SMC",
+                              *(spec.format(paper[k]) if k in paper else "≈ 10" for _, k, spec in METRICS),
+                              "", "", "", "", ""]]
+    for r in sorted(res["runs"], key=lambda r: (r["trajectory"] != "fig5", r["trajectory"],
+                                                any(r["initial_error"]), r["scenario"])):
+        tru = (r["truth_metrics"] or {}).get("max_theta_e_deg")
+        pred = r.get("predict") or {}
+        start = "(0.3, 0.3, 0)" if any(r["initial_error"]) else "on path"
+        rows.append([r["trajectory"], r["scenario"], start,
+                     LABELS[r["controller"]], *(_cell(r, k, spec) for _, k, spec in METRICS),
+                     "-" if r["ci_w"] is None else f"{r['ci_w']:.2f}",
+                     "-" if r["max_v_cmd"] is None else f"{r['max_v_cmd']:.3f}",
+                     "-" if pred.get("mode") == "off" else pred.get("delay_ms"),
+                     "-" if tru is None else f"{tru:.2f}",
+                     ("yes" if r["passed"] else "**no**") if r["gated"] else "(not gated)"])
+    acc = res["acceptance"]
+    tail = (f"\n\nestimated pose; D = the predictor's delay at the end of the run (estimated online). "
+            f"Acceptance: {acc['passed']}/{acc['checked']} gated runs pass")
+    if acc["failed"]:
+        tail += "; failing: " + "; ".join(acc["failed"])
+    return md_table(hdr, rows) + tail

@@ -33,6 +33,7 @@ SUBCOMMANDS = [
     "foxglove-layout",
     "log",
     "bench",
+    "sweep",
     "configs",
 ]
 

@@ -1,0 +1,94 @@
+"""`patrolbot sweep`: grids and Monte Carlo of lockstep runs, local processes and a Dask cluster.
+
+The Dask test starts its own LocalCluster on 127.0.0.1 (worker processes, no dashboard) and
+sends the runs there through `--executor dask://HOST:PORT`.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from patrolbot.cli import main
+from patrolbot.errors import UsageError
+from patrolbot.service import sweep as sw
+
+
+def test_parse_param_and_points():
+    p = sw.parse_param("d_alpha=-0.033:0.033:3")
+    assert p.values == pytest.approx((-0.033, 0.0, 0.033)) and (p.low, p.high) == (-0.033, 0.033)
+    assert sw.parse_param("scenario=nominal, stage").values == ("nominal", "stage")
+    assert sw.parse_param("gain.gamma0=3,4.5").values == (3.0, 4.5)
+    for bad in ("d_alpha", "mass=1,2", "d_alpha=1:0:3", "d_alpha=0:1:x", "delay_ms=a,b"):
+        with pytest.raises(UsageError):
+            sw.parse_param(bad)
+    grid = sw.SweepSpec([sw.parse_param("d_alpha=-0.01:0.01:2"), sw.parse_param("scenario=nominal,stage")])
+    want = [{"d_alpha": a, "scenario": s} for a in (-0.01, 0.01) for s in ("nominal", "stage")]
+    assert sw.points(grid) == want
+    mc = sw.SweepSpec([sw.parse_param("d_beta=-0.12:0.12:2")], mode="monte-carlo", samples=5, seed=3)
+    a, b = sw.points(mc), sw.points(mc)
+    assert a == b and len(a) == 5 and all(-0.12 <= pt["d_beta"] <= 0.12 for pt in a)  # deterministic by seed
+    assert sw.points(sw.SweepSpec(mc.params, mode="monte-carlo", samples=5, seed=4)) != a
+
+
+def test_beyond_the_paper_bounds_needs_asking_and_is_flagged():
+    spec = sw.SweepSpec([sw.parse_param("d_alpha=0.05")], scenario="nominal")
+    with pytest.raises(UsageError, match="beyond the paper's bounds"):
+        sw.run_sweep(spec, workers=1)
+    job = sw.job_for(spec, 0, {"d_alpha": 0.05})
+    assert job["beyond_bounds"] and "uncertainty.allow_out_of_bounds=true" in job["overrides"]
+    rec = sw.run_one(job)
+    assert rec["beyond_bounds"] and not rec["aborted"] and rec["worst_fraction"] < 0.5
+
+
+def test_cli_grid_locally_writes_csv_json_summary_and_heatmap(tmp_path, capsys):
+    out = tmp_path / "sw"
+    code = main(["sweep", "--scenario", "stage", "--param", "d_alpha=-0.033:0.033:2",
+                 "--param", "delay_ms=0,30", "--workers", "2", "--out", str(out), "--json"])
+    assert code == 0
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert res["summary"]["runs"] == 4 and res["summary"]["aborted"] == 0 and res["workers"] == 2
+    assert res["summary"]["within_half_bar"]
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert sorted((float(r["d_alpha"]), float(r["delay_ms"])) for r in rows) == [
+        (-0.033, 0.0), (-0.033, 30.0), (0.033, 0.0), (0.033, 30.0)]
+    assert all(float(r["max_xe_m"]) < 0.017 for r in rows)
+    assert (out / "heatmap_d_alpha_delay_ms.png").stat().st_size > 1000
+    assert "worst / bar" in (out / "summary.md").read_text()
+    full = json.loads((out / "results.json").read_text())
+    assert len(full["runs"]) == 4 and full["spec"]["scenario"] == "stage"
+
+
+def test_cli_bad_input_is_one_line(capsys, tmp_path):
+    assert main(["sweep", "--param", "wobble=1,2", "--out", str(tmp_path)]) == 2
+    assert main(["sweep", "--param", "d_alpha=0.1", "--out", str(tmp_path)]) == 2
+    assert main(["sweep", "--scenario", "no-such", "--param", "d_alpha=0", "--out", str(tmp_path)]) == 78
+    assert main(["sweep", "--executor", "ftp://x", "--param", "d_alpha=0", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 4 and all(line.startswith("patrolbot sweep: error: ") for line in err)
+
+
+@pytest.mark.slow
+def test_the_same_sweep_on_a_local_dask_cluster(tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address=None, scheduler_port=0)
+    try:
+        addr = cluster.scheduler_address.removeprefix("tcp://")
+        out = tmp_path / "dask"
+        code = main(["sweep", "--scenario", "stage", "--param", "d_alpha=-0.033:0.033:2",
+                     "--param", "d_beta=-0.12:0.12:2", "--executor", f"dask://{addr}", "--out", str(out),
+                     "--json"])
+        assert code == 0
+        res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert res["executor"] == f"dask://{addr}" and res["summary"]["runs"] == 4
+        local = sw.run_one(sw.job_for(sw.SweepSpec([], scenario="stage"), 0,
+                                      {"d_alpha": -0.033, "d_beta": -0.12}))
+        table = csv.DictReader(open(out / "results.csv"))
+        rows = {(float(r["d_alpha"]), float(r["d_beta"])): r for r in table}
+        # lockstep and seeded: the cluster's run is the local run, figure for figure
+        assert float(rows[(-0.033, -0.12)]["rms_xe_m"]) == pytest.approx(local["rms_xe_m"], rel=1e-9)
+    finally:
+        cluster.close()
