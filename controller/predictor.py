@@ -131,7 +131,7 @@ class DelayEstimator:
 
     @property
     def trusted(self) -> bool:
-        return self.excitation >= MIN_EXCITATION and self.samples >= 20
+        return self.excitation >= MIN_EXCITATION and self.samples >= 10
 
     def observe(self, t: float, st: State) -> None:
         """The state sampled at robot time t: how far it moved and turned since the last one,
@@ -189,7 +189,7 @@ class Predictor:
             raise ValueError(f"predict mode {mode!r}: expected off, auto or seconds")
         self.mode = mode
         self.estimator = DelayEstimator(prior_s if mode == "auto" else 0.0)
-        self.fixed = float(mode) if not isinstance(mode, str) else (prior_s if mode == "auto" else 0.0)
+        self.fixed = 0.0 if isinstance(mode, str) else float(mode)
         self.delays: list[float] = []  # the delay used at each cycle
 
     @property

@@ -17,6 +17,9 @@ from controller.metrics import PAPER_BAR, versus_bar
 from patrolbot.app.runner import run_tracking
 from patrolbot.params import load_robot_params
 
+# full runs (about a second each in lockstep): not in the fast subset, like test_acceptance.py
+pytestmark = pytest.mark.slow
+
 FW = load_robot_params("patrolbot").firmware
 
 
@@ -65,7 +68,6 @@ def test_fig9_recovery_within_the_paper_figure(scenario):
     assert tc is not None and tc <= 4.5
 
 
-@pytest.mark.slow
 def test_serial_9600_real_time_over_the_pty(tmp_path):
     """The pty path in real time: paced bytes, HOSTBAUD, the loop at 10 Hz on a serial port."""
     traj = tmp_path / "short.yaml"

@@ -43,6 +43,7 @@ def test_beyond_the_paper_bounds_needs_asking_and_is_flagged():
     assert rec["beyond_bounds"] and not rec["aborted"] and rec["worst_fraction"] < 0.5
 
 
+@pytest.mark.slow  # four full runs in two spawned processes
 def test_cli_grid_locally_writes_csv_json_summary_and_heatmap(tmp_path, capsys):
     out = tmp_path / "sw"
     code = main(["sweep", "--scenario", "stage", "--param", "d_alpha=-0.033:0.033:2",

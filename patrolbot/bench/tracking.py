@@ -132,7 +132,7 @@ def table(res: dict[str, Any]) -> str:
                      LABELS[r["controller"]], *(_cell(r, k, spec) for _, k, spec in METRICS),
                      "-" if r["ci_w"] is None else f"{r['ci_w']:.2f}",
                      "-" if r["max_v_cmd"] is None else f"{r['max_v_cmd']:.3f}",
-                     "-" if pred.get("mode") == "off" else pred.get("delay_ms"),
+                     "-" if pred.get("mode") == "off" else f"{pred.get('delay_ms', 0):.0f}",
                      "-" if tru is None else f"{tru:.2f}",
                      ("yes" if r["passed"] else "**no**") if r["gated"] else "(not gated)"])
     acc = res["acceptance"]
