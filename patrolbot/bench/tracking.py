@@ -117,8 +117,9 @@ def _cell(r: dict[str, Any], key: str, spec: str) -> str:
 
 
 def table(res: dict[str, Any]) -> str:
-    hdr = ["trajectory", "scenario", "start", "controller", *(m[0] for m in METRICS), "ci_w",
-           "max v_cmd", "D ms", "truth max|θe| °", "pass"]
+    hdr = [h.replace("|", "\\|") for h in  # markdown: a bare | would split the cell
+           ["trajectory", "scenario", "start", "controller", *(m[0] for m in METRICS), "ci_w",
+            "max v_cmd", "D ms", "truth max|θe| °", "pass"]]
     paper = res["paper_table2"]
     rows: list[list[Any]] = [["**paper Table II**", "real robot", "", "SMC",
                               *(spec.format(paper[k]) if k in paper else "≈ 10" for _, k, spec in METRICS),
