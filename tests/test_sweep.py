@@ -24,6 +24,11 @@ def test_parse_param_and_points():
     for bad in ("d_alpha", "mass=1,2", "d_alpha=1:0:3", "d_alpha=0:1:x", "delay_ms=a,b"):
         with pytest.raises(UsageError):
             sw.parse_param(bad)
+    with pytest.raises(UsageError, match="both set the mass"):
+        sw.default_params(["payload_kg=0,3", "mass_kg=1"])
+    job = sw.job_for(sw.SweepSpec([]), 0, {"payload_kg": 3.0})
+    assert {"uncertainty.delta_mass_kg.value=3.0", "uncertainty.inertia_scales_with_mass=true"} <= set(
+        job["overrides"])
     grid = sw.SweepSpec([sw.parse_param("d_alpha=-0.01:0.01:2"), sw.parse_param("scenario=nominal,stage")])
     want = [{"d_alpha": a, "scenario": s} for a in (-0.01, 0.01) for s in ("nominal", "stage")]
     assert sw.points(grid) == want

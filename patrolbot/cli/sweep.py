@@ -12,7 +12,8 @@ from ..errors import UsageError
 
 EPILOG = """parameters (--param NAME=SPEC, repeatable; SPEC = LO:HI:N or A,B,C):
   d_alpha, d_beta         offsets of alpha and beta (paper: |d_alpha| <= 0.033, |d_beta| <= 0.12)
-  mass_kg, inertia_kgm2   payload and inertia offsets
+  mass_kg, inertia_kgm2   mass and inertia offsets
+  payload_kg              a payload (mass offset, inertia scaled with the mass: the paper's case B)
   delay_ms                command latency (scenario latency.delay_ms)
   scenario, trajectory    names, e.g. scenario=nominal,stage,serial-9600
   ie_x, ie_y, ie_theta_deg   initial error (m, m, degrees)

@@ -10,7 +10,8 @@ in Monte Carlo -- or a comma list `A,B,C`):
 
   d_alpha, d_beta   offsets of alpha = 1/(R m) and beta = L/(R I) (the paper's |d_alpha| <= 0.033,
                     |d_beta| <= 0.12; beyond them only with allow_beyond=True, and flagged)
-  mass_kg, inertia_kgm2   payload / inertia offsets (the same bounds apply through alpha, beta)
+  mass_kg, inertia_kgm2   mass / inertia offsets (the same bounds apply through alpha, beta)
+  payload_kg        a payload: the mass offset with the inertia scaled with the mass (case B)
   delay_ms          command latency of the emulator (scenario latency.delay_ms)
   scenario, trajectory    names (lists)
   ie_x, ie_y, ie_theta_deg   initial error
@@ -41,7 +42,8 @@ from typing import Any, TextIO
 
 from ..errors import ConfigError, MissingDependency, UnavailableError, UsageError
 
-NUMERIC = {"d_alpha", "d_beta", "mass_kg", "inertia_kgm2", "delay_ms", "ie_x", "ie_y", "ie_theta_deg"}
+NUMERIC = {"d_alpha", "d_beta", "mass_kg", "inertia_kgm2", "payload_kg", "delay_ms", "ie_x", "ie_y",
+           "ie_theta_deg"}
 CATEGORICAL = {"scenario", "trajectory"}
 ALPHA_BOUND, BETA_BOUND = 0.033, 0.12  # the paper's section IV (sim_server.scenario has the same)
 BOX = {"d_alpha": "-0.033:0.033:10", "d_beta": "-0.12:0.12:10"}  # the default: the paper's box, 100 runs
@@ -118,22 +120,39 @@ def points(spec: SweepSpec) -> list[dict[str, Any]]:
     return out
 
 
-def beyond_bounds(pt: dict[str, Any]) -> bool:
-    return (abs(pt.get("d_alpha", 0.0)) > ALPHA_BOUND + 1e-12
-            or abs(pt.get("d_beta", 0.0)) > BETA_BOUND + 1e-12)
+def _uncertainty_overrides(pt: dict[str, Any]) -> list[str]:
+    over = []
+    keys = {"d_alpha": "uncertainty.delta_alpha.value", "d_beta": "uncertainty.delta_beta.value",
+            "mass_kg": "uncertainty.delta_mass_kg.value",
+            "inertia_kgm2": "uncertainty.delta_inertia_kgm2.value"}
+    for name, key in keys.items():
+        if name in pt:
+            over.append(f"{key}={pt[name]!r}")
+    if "payload_kg" in pt:
+        over += [f"uncertainty.delta_mass_kg.value={pt['payload_kg']!r}",
+                 "uncertainty.inertia_scales_with_mass=true"]
+    return over
+
+
+def beyond_bounds(spec: SweepSpec, pt: dict[str, Any]) -> bool:
+    """True when the point's alpha/beta offsets (from d_alpha/d_beta, or through the mass, inertia
+    and payload, on top of the scenario's own) leave the paper's |d_alpha| <= 0.033, |d_beta| <= 0.12."""
+    from sim_server.scenario import load_scenario
+
+    from ..params import PhysicalParams
+
+    over = list(spec.overrides) + _uncertainty_overrides(pt) + ["uncertainty.allow_out_of_bounds=true"]
+    sc = load_scenario(pt.get("scenario", spec.scenario), over)
+    lo_a, hi_a, lo_b, hi_b = sc.uncertainty.delta_range(PhysicalParams())
+    return max(-lo_a, hi_a) > ALPHA_BOUND + 1e-9 or max(-lo_b, hi_b) > BETA_BOUND + 1e-9
 
 
 def job_for(spec: SweepSpec, index: int, pt: dict[str, Any]) -> dict[str, Any]:
     """A picklable job for `run_one` (scenario overrides, gains, initial error)."""
-    over = list(spec.overrides)
-    keys = {"d_alpha": "uncertainty.delta_alpha.value", "d_beta": "uncertainty.delta_beta.value",
-            "mass_kg": "uncertainty.delta_mass_kg.value",
-            "inertia_kgm2": "uncertainty.delta_inertia_kgm2.value",
-            "delay_ms": "latency.delay_ms"}
-    for name, key in keys.items():
-        if name in pt:
-            over.append(f"{key}={pt[name]!r}")
-    out_of_bounds = beyond_bounds(pt)
+    over = list(spec.overrides) + _uncertainty_overrides(pt)
+    if "delay_ms" in pt:
+        over.append(f"latency.delay_ms={pt['delay_ms']!r}")
+    out_of_bounds = beyond_bounds(spec, pt)
     if out_of_bounds or spec.allow_beyond:
         over.append("uncertainty.allow_out_of_bounds=true")
     over.append(f"seed={spec.seed + index}")
@@ -230,7 +249,7 @@ def run_sweep(spec: SweepSpec, executor: str = "local", workers: int | None = No
     if not pts:
         raise UsageError("the sweep has no points")
     if not spec.allow_beyond:
-        bad = [pt for pt in pts if beyond_bounds(pt)]
+        bad = [pt for pt in pts if beyond_bounds(spec, pt)]
         if bad:
             raise UsageError(f"{len(bad)} point(s) beyond the paper's bounds |d_alpha| <= {ALPHA_BOUND}, "
                              f"|d_beta| <= {BETA_BOUND} (allow them with --beyond-bounds)")
@@ -387,4 +406,6 @@ def default_params(given: Iterable[str]) -> list[Param]:
     names = [p.name for p in params]
     if len(set(names)) != len(names):
         raise UsageError(f"--param: a parameter is given twice ({', '.join(names)})")
+    if "payload_kg" in names and "mass_kg" in names:
+        raise UsageError("--param: payload_kg and mass_kg both set the mass offset; sweep one of them")
     return params
