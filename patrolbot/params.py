@@ -46,6 +46,9 @@ class ClientParams:
     rear_bumpers: int = bounded(6, min=0, max=7)
     sonar_count: int = bounded(16, min=0, max=32)
     ticks_mm: float = bounded(134.0, gt=0, unit="ticks/mm")
+    # The predictor's delay from a SIP's sample to its command acting (controller/predictor.py);
+    # null: estimated online from how the SIP velocities answer the commands (--predict auto).
+    control_delay_ms: float | None = bounded(None, min=0, max=400, unit="ms")
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,10 @@ class FirmwareParams:
     battery_sag_v_per_h: float = bounded(0.8, min=0, unit="V/h")
     battery_low_v: float = bounded(11.5, gt=0, unit="V")
     integration_step_ms: float = bounded(2.0, gt=0, max=5.0, unit="ms")
+    # When a command takes effect after its last byte arrived, and how old the state in a SIP is
+    # when it is sent (docs/emulator-timing.md: what is known of uARCS and what is assumed).
+    command_pickup_ms: float = bounded(0.0, min=0, max=1000, unit="ms")
+    sip_sample_age_ms: float = bounded(0.0, min=0, max=100, unit="ms")
     auto_baud: int = bounded(2, min=0, max=2)
 
 
