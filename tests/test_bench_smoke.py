@@ -94,6 +94,7 @@ def test_fleet(capsys):
     assert r["max_robots_no_miss"] in (0, 1, 2)
 
 
+@pytest.mark.slow
 def test_ros2(capsys):
     r = _bench(capsys, "ros2", "--quick", "--json", "--duration", "2")
     c = r["convert"]
@@ -126,6 +127,7 @@ def test_bad_options_are_one_line_errors(capsys):
     assert len(err) == 3 and all(e.startswith("patrolbot bench: error: ") for e in err)
 
 
+@pytest.mark.slow
 def test_foxglove(capsys):
     pytest.importorskip("foxglove")
     r = _bench(capsys, "foxglove", "--quick", "--json")

@@ -49,6 +49,7 @@ def served():
     emu.stop()
 
 
+@pytest.mark.slow
 def test_dashboard_follows_a_served_run_resizes_and_quits(served):
     emu, svc = served
     term = PtyProcess(["dashboard", "--rate", "10", "--zenoh-mode", "client", "--zenoh-connect", svc.ep],
@@ -92,6 +93,7 @@ def test_dashboard_follows_a_served_run_resizes_and_quits(served):
         term.close()
 
 
+@pytest.mark.slow
 def test_no_robot_says_what_to_start():
     term = PtyProcess(["dashboard", "--rate", "10", "--zenoh-mode", "peer", "--zenoh-listen",
                        endpoint(free_port())], cols=150, rows=40)

@@ -208,6 +208,7 @@ def test_a_repeated_step_resends_its_cycle_and_does_not_advance(server):
         assert emu.lockstep_cycle == 6 and emu.stats.steps == 6
 
 
+@pytest.mark.slow
 def test_steps_that_are_not_a_next_target_are_ignored(server):
     """The old relative form (int argument), a target behind the last cycle and one more than 100
     cycles ahead run nothing; the emulator counts them and stays where it was."""

@@ -46,12 +46,14 @@ def _first_moving(rows) -> int:
     return next(i for i, (_, v, _) in enumerate(rows) if v > 0.001)
 
 
+@pytest.mark.slow
 def test_nominal_a_command_shows_in_the_sip_of_the_cycle_it_was_sent_for():
     rows = _response("sim://nominal")
     assert _first_moving(rows) == 2
     assert rows[2][0] - rows[1][0] == pytest.approx(0.1, abs=1e-6)
 
 
+@pytest.mark.slow
 def test_stage_a_command_shows_one_cycle_later():
     rows = _response("sim://stage")
     k = _first_moving(rows)
@@ -62,6 +64,7 @@ def test_stage_a_command_shows_one_cycle_later():
     assert rows[2][2] == pytest.approx(rows[1][2], abs=1e-9)
 
 
+@pytest.mark.slow
 def test_serial_9600_runs_on_a_pty_switches_to_38400_and_delays_the_command():
     with Robot("sim://serial-9600") as r:
         ep = r.endpoint
@@ -74,6 +77,7 @@ def test_serial_9600_runs_on_a_pty_switches_to_38400_and_delays_the_command():
         assert (st.robot_time * 1000.0 + 10.0) % 100.0 == pytest.approx(0.0, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_the_baud_switch_matters():
     """Same command, same scenario: at 9600 (no HOSTBAUD) the robot answers later than at 38400."""
     fast = _response("sim://serial-9600")
@@ -136,6 +140,7 @@ def test_sim_truth_bytes():
                           "9a9999999999d93f" "9a9999999999b9bf")
 
 
+@pytest.mark.slow
 def test_full_precision_truth_reaches_the_driver():
     with Robot("sim://nominal") as r:
         st = r.next_state()

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from helpers_serve import RID, Emulator, ServiceThread, ask, client, wait_until
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -18,6 +19,7 @@ def example(name: str, *args: str, timeout: float = 60.0) -> subprocess.Complete
                           timeout=timeout)
 
 
+@pytest.mark.slow
 def test_the_ten_line_driver_use():
     p = example("drive.py", "sim://")
     assert p.returncode == 0, p.stderr
@@ -25,6 +27,7 @@ def test_the_ten_line_driver_use():
     assert m and 0.1 < float(m.group(1)) < 0.35 and float(m.group(3)) > 0.05 and float(m.group(4)) > 10
 
 
+@pytest.mark.slow
 def test_reading_a_log_into_numpy_gives_the_run_metrics(tmp_path):
     from patrolbot.app.runner import run_tracking
 
@@ -39,6 +42,7 @@ def test_reading_a_log_into_numpy_gives_the_run_metrics(tmp_path):
     assert f"max |θe| {m['max_theta_e_deg']:.2f} deg" in p.stdout
 
 
+@pytest.mark.slow
 def test_subscriber_and_velocity_commands_through_serve():
     emu = Emulator()
     svc = ServiceThread(emu.url)

@@ -427,6 +427,7 @@ def test_a_host_stall_re_steps_and_the_emulator_does_not_run_an_extra_cycle():
     assert emu.virtual_time(now) - t1 == pytest.approx(0.1)  # one cycle on, not two
 
 
+@pytest.mark.slow
 def test_lockstep_fig5_under_sip_loss_re_steps_without_extra_cycles():
     """10 % of the emulator's packets lost: every lost SIP or StepAck is re-stepped, each re-step is
     answered by the same cycle again, and the emulator ran exactly the cycles the client received."""

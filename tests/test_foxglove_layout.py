@@ -22,6 +22,7 @@ def test_the_shipped_file_is_the_generated_layout():
     assert SHIPPED.read_text(encoding="utf-8") == dumps(layout(DEFAULT_ROBOT))
 
 
+@pytest.mark.slow
 def test_the_command_writes_it(tmp_path):
     out = tmp_path / "l.json"
     p = subprocess.run([sys.executable, "-m", "patrolbot", "foxglove-layout", "--out", str(out)],
@@ -104,6 +105,7 @@ def test_keys_are_spelled_as_the_sdk_layout_model_spells_them():
             raise AssertionError(pid)
 
 
+@pytest.mark.slow
 def test_every_topic_and_field_the_layout_reads_is_in_a_run_log(tmp_path):
     from patrolbot.app.runner import run_tracking
 

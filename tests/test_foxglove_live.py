@@ -65,6 +65,7 @@ def mcap_messages(path: Path) -> tuple[dict[str, str], dict[str, dict[int, list[
     return schemas, msgs
 
 
+@pytest.mark.slow
 def test_live_view_of_a_run_carries_what_the_layout_reads_at_the_robot_rate(tmp_path):
     (tmp_path / "short.yaml").write_text(SHORT)
     proc = patrolbot("run", "sim://", "--trajectory", "short.yaml", "--realtime", "--settle", "1",
@@ -173,6 +174,7 @@ def test_endpoints():
             parse_endpoint(bad)
 
 
+@pytest.mark.slow
 def test_a_stuck_viewer_does_not_change_a_lockstep_run():
     """A client that subscribes to everything and then stops reading: the run is the same run."""
     from websockets.sync.client import connect
@@ -233,6 +235,7 @@ def test_a_stuck_viewer_does_not_change_a_lockstep_run():
     assert fox.errors == 0 and fox.logged == counter.n > 15 * b["cycles"]  # every record handed over
 
 
+@pytest.mark.slow
 def test_serve_live_view_state_scene_and_latched_info():
     proc = patrolbot("serve", "sim://", "--no-zenoh", "--foxglove", "0")
     try:
@@ -251,6 +254,7 @@ def test_serve_live_view_state_scene_and_latched_info():
     assert info["robot_id"] == RID and adv[BASE + "state/info"]["schemaName"] == "patrolbot.RobotInfo"
 
 
+@pytest.mark.slow
 def test_sim_live_view_shows_the_ground_truth():
     proc = patrolbot("sim", "--port", "0", "--foxglove", "0", "--json")
     try:
@@ -271,6 +275,7 @@ def test_sim_live_view_shows_the_ground_truth():
     assert pose["frame_id"] == "odom" and set(truth) >= {"x", "y", "theta", "sim_time_s"}
 
 
+@pytest.mark.slow
 def test_replay_live_view_sends_the_log_bytes(tmp_path):
     from patrolbot.app.runner import run_tracking
 

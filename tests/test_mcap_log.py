@@ -107,6 +107,7 @@ def truncated_copy(tmp_path, frac=0.5):
     return dst, n
 
 
+@pytest.mark.slow
 def test_unfinished_file_reads_sequentially_and_recovers(tmp_path, caplog):
     cut, n = truncated_copy(tmp_path)
     seq = list(read_log(cut))

@@ -35,6 +35,7 @@ def stop(proc: subprocess.Popen) -> tuple[int, str]:
     return rc, proc.stderr.read().decode()
 
 
+@pytest.mark.slow
 def test_serve_sim_ros2_is_visible_and_drivable(tmp_path):
     """The issue's "done when": `patrolbot serve sim:// --ros2`, through the wire formats only."""
     ep = endpoint(free_port())
@@ -86,6 +87,7 @@ def test_serve_sim_ros2_is_visible_and_drivable(tmp_path):
         ros.close()
 
 
+@pytest.mark.slow
 def test_sim_ros2_publishes_ground_truth_per_robot():
     ep = endpoint(free_port())
     ros = ros_session(listen=ep)

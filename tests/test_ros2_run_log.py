@@ -57,6 +57,7 @@ def tracked(tmp_path_factory):
         ros.close()
 
 
+@pytest.mark.slow
 def test_live_run_topics_match_the_json_log(tracked):
     d, live, after = tracked
     log = json_log(d / "run.mcap")
@@ -88,6 +89,7 @@ def test_live_run_topics_match_the_json_log(tracked):
     assert not [e for e in after if e.namespace == NS], "the run's node outlived the run"
 
 
+@pytest.mark.slow
 def test_ros2_log_is_ros2msg_cdr_and_carries_the_same_values(tracked):
     d, _, _ = tracked
     path = d / "run.ros2.mcap"
@@ -141,6 +143,7 @@ def test_a_cut_ros2_log_is_recovered_as_a_ros2_log(tracked, tmp_path):
     assert types[f"{NS}/odom"] == ODOM and sum(len(v) for v in msgs.values()) == res.messages_kept
 
 
+@pytest.mark.slow
 def test_log_format_ros2_alone_and_replay_refuses_it(tmp_path, capsys):
     path = tmp_path / "only.mcap"
     rc = main(["run", "sim://", "--trajectory", "circle", "--settle", "0", "--no-zenoh", "--log", str(path),
@@ -154,6 +157,7 @@ def test_log_format_ros2_alone_and_replay_refuses_it(tmp_path, capsys):
     assert len(err) == 1 and "ROS 2 log" in err[0] and "ros2 bag play" in err[0]
 
 
+@pytest.mark.slow
 def test_replay_ros2_republishes_a_json_log_as_ros2_topics(tracked):
     d, _, _ = tracked
     log = json_log(d / "run.mcap")

@@ -40,6 +40,7 @@ def secured():
         emu.stop()
 
 
+@pytest.mark.slow
 def test_viewer_reads_ros2_topics_but_cannot_drive_operator_can(secured):
     ep, emu, svc = secured
     viewer, operator = login(ep, "viewer"), login(ep, "operator")

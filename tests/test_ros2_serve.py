@@ -62,6 +62,7 @@ def test_graph_lists_the_node_and_its_entities_as_rmw_zenoh_does(rig):
     assert wait_until(lambda: not [e for e in graph(ros, timeout=1.0, want=0) if e.zid == node.zid], 5.0)
 
 
+@pytest.mark.slow
 def test_samples_carry_rmw_attachments_and_the_emulator_state(rig):
     emu, svc, ros = rig
     topics = {name: Topic(ros, name, t) for name, t in (
@@ -141,6 +142,7 @@ def test_samples_carry_rmw_attachments_and_the_emulator_state(rig):
     teleop.close()
 
 
+@pytest.mark.slow
 def test_cmd_vel_drives_the_robot_and_the_watchdog_stops_it(rig):
     emu, svc, ros = rig
     teleop = TwistPublisher(ros, f"{NS}/cmd_vel")
@@ -164,6 +166,7 @@ def test_cmd_vel_drives_the_robot_and_the_watchdog_stops_it(rig):
     teleop.close()
 
 
+@pytest.mark.slow
 def test_refused_cmd_vel_samples_are_counted_and_never_reach_the_robot(rig):
     emu, svc, ros = rig
     teleop = TwistPublisher(ros, f"{NS}/cmd_vel")
@@ -189,6 +192,7 @@ def test_refused_cmd_vel_samples_are_counted_and_never_reach_the_robot(rig):
     teleop.close()
 
 
+@pytest.mark.slow
 def test_twist_stamped_is_selectable():
     emu = Emulator()
     svc = Ros2Service(emu.url, {"cmd_vel_type": "twist_stamped"})
@@ -215,6 +219,7 @@ def test_twist_stamped_is_selectable():
         emu.stop()
 
 
+@pytest.mark.slow
 def test_domain_and_namespace_options():
     emu = Emulator()
     svc = Ros2Service(emu.url, {"domain": 5, "namespace": "/lab/pb1"})

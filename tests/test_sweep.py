@@ -38,6 +38,7 @@ def test_parse_param_and_points():
     assert sw.points(sw.SweepSpec(mc.params, mode="monte-carlo", samples=5, seed=4)) != a
 
 
+@pytest.mark.slow
 def test_beyond_the_paper_bounds_needs_asking_and_is_flagged():
     spec = sw.SweepSpec([sw.parse_param("d_alpha=0.05")], scenario="nominal")
     with pytest.raises(UsageError, match="beyond the paper's bounds"):

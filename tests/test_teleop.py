@@ -90,6 +90,7 @@ def emulator():
     emu.stop()
 
 
+@pytest.mark.slow
 def test_drive_release_and_quit_on_the_emulator(emulator):
     term = PtyProcess(["teleop", emulator.url, "--vel-step", "100", "--max-vel", "400"])
     try:
@@ -128,6 +129,7 @@ def test_drive_release_and_quit_on_the_emulator(emulator):
         term.close()
 
 
+@pytest.mark.slow
 def test_focus_loss_and_ctrl_c_stop_it(emulator):
     term = PtyProcess(["teleop", emulator.url, "--vel-step", "150"])
     try:
@@ -150,6 +152,7 @@ def test_focus_loss_and_ctrl_c_stop_it(emulator):
         term.close()
 
 
+@pytest.mark.slow
 def test_through_serve_on_zenoh(emulator):
     svc = ServiceThread(emulator.url, cmd_timeout_s=0.5, max_vel_mm_s=300.0)
     term = PtyProcess(["teleop", "--zenoh", RID, "--zenoh-connect", svc.ep, "--vel-step", "100"])
@@ -174,6 +177,7 @@ def test_through_serve_on_zenoh(emulator):
         svc.stop()
 
 
+@pytest.mark.slow
 def test_no_serve_and_no_terminal_are_one_line_errors():
     from helpers_zenoh import endpoint, free_port
 
@@ -194,6 +198,7 @@ def test_no_serve_and_no_terminal_are_one_line_errors():
 # ---- job control, in tmux: Ctrl-Z stops the robot and gives the terminal back; fg goes on ----------
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux not installed")
 def test_ctrl_z_in_a_shell_stops_the_robot_and_restores_the_terminal(emulator, tmp_path):
     sock = f"pbt-{uuid.uuid4().hex[:8]}"

@@ -86,6 +86,7 @@ def _parse_fwd(robot: str, baud: int | None = None) -> RobotAddress:  # noqa: AR
     return RobotAddress("fwd", robot, kind="tcp", host=host, port=int(port))
 
 
+@pytest.mark.slow
 def test_a_registered_scheme_is_opened_by_the_driver(tcp_emulator):
     scheme = TransportScheme("fwd", _parse_fwd, lambda a, o: _ForwardEndpoint(a))
     register_transport(scheme)
@@ -148,6 +149,7 @@ def test_reader_thread_makes_a_port_without_a_descriptor_selectable():
         tr.close()
 
 
+@pytest.mark.slow
 def test_rfc2217_robot_against_a_real_rfc2217_server(pty_emulator):
     server = Rfc2217Server(pty_emulator.endpoints[0]["pty"])
     try:
@@ -168,6 +170,7 @@ def test_rfc2217_robot_against_a_real_rfc2217_server(pty_emulator):
         server.close()
 
 
+@pytest.mark.slow
 def test_rfc2217_link_drop_is_a_link_loss(pty_emulator):
     server = Rfc2217Server(pty_emulator.endpoints[0]["pty"])
     try:
@@ -188,6 +191,7 @@ def test_rfc2217_link_drop_is_a_link_loss(pty_emulator):
         server.close()
 
 
+@pytest.mark.slow
 def test_spy_url_hexdumps_the_traffic(pty_emulator, tmp_path):
     dump = tmp_path / "spy.txt"
     url = f"spy://{pty_emulator.endpoints[0]['pty']}?file={dump}"
