@@ -1,9 +1,13 @@
 # Corrected sliding-mode law (controller-notes.md 2.3); also used by smc-paper-surface.
-# Gains are the paper's (section IV); phi1/phi2 are not in the paper (notes E8 recommend 0.2).
-description: "corrected SMC, the paper's gains, boundary layers 0.2 m/s and 0.2 rad/s"
+# Gains are the paper's (section IV) except gamma0 = 5.5 (the paper: 4.5), chosen by the sweep in
+# docs/controller.md "Recovery": with the commands kept within the firmware's ramps, 4.5 recovers
+# from (0.3, 0.3, 0) in 4.1 s, 5.5 in 3.8-3.9 s in every scenario swept, the on-path figures
+# unchanged. smc-paper-gains.yaml has the paper's exact set. phi1/phi2 are not in the paper
+# (notes E8 recommend 0.2).
+description: "corrected SMC, the paper's gains with gamma0 5.5 (faster recovery), boundary layers 0.2 m/s and 0.2 rad/s"
 gamma1: 0.75      # 1/s, s1 = xe' + gamma1 xe
 gamma2: 2.5       # 1/s, s2 = thetae' + gamma2 thetae + gamma0 sgn(vd) ye
-gamma0: 4.5       # 1/m
+gamma0: 5.5       # 1/m (the paper: 4.5; docs/controller.md "Recovery")
 q1: 1.5           # 1/s, reaching law s' = -Q s - P sat(s/phi)
 q2: 0.75          # 1/s
 p1: 0.5           # m/s^2

@@ -1,13 +1,11 @@
-# The corrected SMC with gamma0 = 5.5 instead of the paper's 4.5 (docs/controller.md "Recovery"): the
-# sweeps (fig5 on nominal, stage, serial-9600, case-b; the 5 trajectories on nominal and stage) recover
-# from (0.3, 0.3, 0) 0.2-0.5 s sooner (fig5: 3.9 s
-# instead of 4.1) with the on-path figures unchanged. Not the default: the default stays the paper's.
-# Use: patrolbot run ... --gains smc-recovery
-# The other gains are the paper's (section IV); phi1/phi2 are not in the paper (notes E8: 0.2).
-description: "corrected SMC, the paper's gains but gamma0 5.5 (faster recovery), phi 0.2"
+# The corrected SMC with every gain exactly as the paper prints it (section IV), gamma0 = 4.5.
+# The default (smc.yaml) differs in gamma0 only (5.5): see docs/controller.md "Recovery".
+# Use: patrolbot run ... --gains smc-paper-gains
+# phi1/phi2 are not in the paper (notes E8: 0.2).
+description: "corrected SMC, exactly the paper's gains (gamma0 4.5), boundary layers 0.2 m/s and 0.2 rad/s"
 gamma1: 0.75      # 1/s, s1 = xe' + gamma1 xe
 gamma2: 2.5       # 1/s, s2 = thetae' + gamma2 thetae + gamma0 sgn(vd) ye
-gamma0: 5.5       # 1/m (the paper: 4.5)
+gamma0: 4.5       # 1/m
 q1: 1.5           # 1/s, reaching law s' = -Q s - P sat(s/phi)
 q2: 0.75          # 1/s
 p1: 0.5           # m/s^2
