@@ -22,11 +22,16 @@ PROFILE_EXTS = (".yaml", ".json5")
 
 _SOURCE_LOC = re.compile(r"\s+at\s+\S+\.rs:\d+\.?")
 _JSON5_MSG = re.compile(r'msg: "(.*?)", location')
+_IN_USE = re.compile(r"listener bound to (\S+?):? \[.*Address already in use", re.S)
 
 
 def zenoh_message(exc: BaseException) -> str:
     """zenoh's error text on one line, without Rust source locations."""
     text = str(exc)
+    busy = _IN_USE.search(text)
+    if busy:
+        return (f"cannot listen on {busy.group(1)}: the address is already in use (another process "
+                f"holds it; give another --zenoh-listen endpoint)")
     m = _JSON5_MSG.search(text)
     if m:
         text = m.group(1)
@@ -68,7 +73,8 @@ def zenoh_config(config_file: str | os.PathLike[str] | None = None, connect: Ite
     """A zenoh.Config from `config_file`, else $ZENOH_CONFIG, else configs/zenoh/default.yaml.
 
     Giving `connect` or `listen` replaces both endpoint lists of the file (so an explicit
-    endpoint never mixes with the default loopback hub). `extra` maps json5 keys
+    endpoint never mixes with the default loopback hub); an explicit `listen` endpoint that
+    cannot be bound (a port in use) makes opening the session fail. `extra` maps json5 keys
     ("transport/auth/usrpwd/user") to values inserted last.
     """
     source = config_file or os.environ.get(ENV_VAR) or profile_path("default")
@@ -77,6 +83,10 @@ def zenoh_config(config_file: str | os.PathLike[str] | None = None, connect: Ite
     if connect or listen:
         _insert(conf, "connect/endpoints", connect, "--zenoh-connect")
         _insert(conf, "listen/endpoints", listen, "--zenoh-listen")
+    if listen:
+        # An endpoint asked for by name must be had: a port in use fails zenoh.open (exit 69)
+        # instead of a session that silently listens nowhere.
+        _insert(conf, "listen/exit_on_failure", True, "--zenoh-listen")
     if mode is not None:
         if mode not in ("peer", "client", "router"):
             raise ConfigError(f"zenoh mode {mode!r}: expected peer, client or router")
@@ -86,20 +96,28 @@ def zenoh_config(config_file: str | os.PathLike[str] | None = None, connect: Ite
     return conf
 
 
-def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add --zenoh-config, --zenoh-connect, --zenoh-listen, --zenoh-mode and --no-zenoh."""
+def add_zenoh_arguments(parser: argparse.ArgumentParser, *, suppress: bool = False) -> None:
+    """Add --zenoh-config, --zenoh-connect, --zenoh-listen, --zenoh-mode and --no-zenoh.
+
+    `suppress=True` (a nested subcommand repeating its parent's options): no defaults of its own,
+    so a value given before the nested command is kept."""
+    def d(value: Any) -> Any:
+        return argparse.SUPPRESS if suppress else value
+
     g = parser.add_argument_group("zenoh", "live telemetry over Zenoh (default: loopback only, "
                                   "configs/zenoh/default.yaml; $ZENOH_CONFIG is honoured)")
-    g.add_argument("--zenoh-config", metavar="FILE",
+    g.add_argument("--zenoh-config", metavar="FILE", default=d(None),
                    help="zenoh config file (JSON5 or YAML), or a bundled profile: default, lan, secured, "
                         "ros2 (beside an rmw_zenohd router)")
-    g.add_argument("--zenoh-connect", metavar="ENDPOINT", action="append", default=[],
+    g.add_argument("--zenoh-connect", metavar="ENDPOINT", action="append", default=d([]),
                    help="endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable)")
-    g.add_argument("--zenoh-listen", metavar="ENDPOINT", action="append", default=[],
-                   help="endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable)")
-    g.add_argument("--zenoh-mode", choices=["peer", "client", "router"], default=None,
+    g.add_argument("--zenoh-listen", metavar="ENDPOINT", action="append", default=d([]),
+                   help="endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable; one that cannot "
+                        "be had, e.g. a port in use, is an error: exit 69)")
+    g.add_argument("--zenoh-mode", choices=["peer", "client", "router"], default=d(None),
                    help="zenoh session mode (default from the config: peer)")
-    g.add_argument("--no-zenoh", action="store_true", help="do not open a Zenoh session at all")
+    g.add_argument("--no-zenoh", action="store_true", default=d(False),
+                   help="do not open a Zenoh session at all")
 
 
 def zenoh_from_args(args: argparse.Namespace) -> zenoh.Config | None:

@@ -33,11 +33,13 @@ class ZenohSink:
 
     def __init__(self, conf: zenoh.Config | None, robot_id: str, process: str = "driver", *,
                  required: bool = False, queue_size: int = 1024, block: bool = False,
-                 root: str = ROOT, session: zenoh.Session | None = None) -> None:
+                 root: str = ROOT, session: zenoh.Session | None = None,
+                 owns_session: bool | None = None) -> None:
         """Open the session now; on failure raise UnavailableError if `required`, else warn and disable.
 
         `block=True` (replay) waits for queue space and uses CongestionControl.BLOCK so nothing
-        is dropped; the default drops the oldest queued record instead.
+        is dropped; the default drops the oldest queued record instead. A `session` given is
+        not closed by `close()` unless `owns_session=True` (one opened here always is).
         """
         self.robot_id = check_robot_id(robot_id)
         self.root = root
@@ -46,7 +48,7 @@ class ZenohSink:
         self.sent = 0
         self.errors = 0
         self.enabled = False
-        self._owns_session = session is None
+        self._owns_session = session is None if owns_session is None else owns_session
         self._queue: collections.deque[Record] = collections.deque()
         self._maxlen = max(1, queue_size)
         self._cond = threading.Condition()
