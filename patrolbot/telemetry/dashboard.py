@@ -372,8 +372,11 @@ def _link_line(v: RobotView, link: dict[str, Any] | None, now: float) -> str:
 
 # ---- running it -------------------------------------------------------------------------------
 
+DATA_PARTS = ("state/**", "control/**", "sim/**", "log")
+
+
 class ZenohFeed:
-    """Zenoh subscriptions feeding a model: data under `<prefix>/**`, liveliness with history."""
+    """Zenoh subscriptions feeding a model: the data parts (DATA_PARTS), liveliness with history."""
 
     def __init__(self, session: Any, model: DashboardModel) -> None:
         import zenoh
@@ -394,8 +397,12 @@ class ZenohFeed:
                 # info is published once at start: ask the driver's queryable for it (late joiner)
                 threading.Thread(target=self._ask_info, args=(sp[0],), daemon=True).start()
 
+        # the parts it shows, one subscription each: `<prefix>/<robot>/**` would also cover cmd/**,
+        # which the secured profile lets a viewer neither read nor subscribe to (so it would be
+        # refused as a whole and the dashboard would show nothing)
         self.subs = [
-            session.declare_subscriber(f"{model.prefix}/{robot}/**", on_data),
+            *(session.declare_subscriber(f"{model.prefix}/{robot}/{part}", on_data)
+              for part in DATA_PARTS),
             session.liveliness().declare_subscriber(f"{model.prefix}/{robot}/alive/**", on_alive,
                                                     history=True),
         ]
