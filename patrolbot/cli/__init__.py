@@ -26,6 +26,7 @@ SUBCOMMANDS = [
     "run",
     "demo",
     "serve",
+    "cmd",
     "replay",
     "report",
     "dashboard",
@@ -48,6 +49,8 @@ EPILOG = """exit codes:
 """
 
 
+LOG_LEVELS = ["DEBUG", "INFO", "WARNING", "ERROR"]
+LOG_LEVEL_HELP = "logging level on stderr (default WARNING); before or after the command"
 CONFIGS_HELP = ("a folder of your own configuration files (robots/, controllers/, trajectories/, sim/, "
                 "zenoh/), searched first; a name it lacks comes from $PATROLBOT_CONFIGS, /etc/patrolbot, "
                 "then the bundled files")
@@ -76,10 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"patrolbot {__version__}")
-    parser.add_argument(
-        "--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
-        help="logging level on stderr (default WARNING)",
-    )
+    parser.add_argument("--log-level", default="WARNING", choices=LOG_LEVELS, help=LOG_LEVEL_HELP)
     parser.add_argument("--configs", metavar="DIR", default=None, help=CONFIGS_HELP)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
@@ -90,10 +90,22 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # subcommand not built yet
             raise
         mod.register(sub)
-    for p in sub.choices.values():  # `patrolbot run --configs DIR ...` works as well as before the command
+    for p in _all_subparsers(sub):  # `patrolbot run --configs DIR ...` works as well as before it
         # SUPPRESS: a subcommand without the option must not reset the value given before it
+        p.add_argument("--log-level", default=argparse.SUPPRESS, choices=LOG_LEVELS, help=LOG_LEVEL_HELP)
         p.add_argument("--configs", metavar="DIR", default=argparse.SUPPRESS, help=CONFIGS_HELP)
     return parser
+
+
+def _all_subparsers(sub: argparse._SubParsersAction) -> list[argparse.ArgumentParser]:
+    """Every subcommand's parser, nested ones too (`log info`, `configs show`)."""
+    out: list[argparse.ArgumentParser] = []
+    for p in dict.fromkeys(sub.choices.values()):
+        out.append(p)
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                out += _all_subparsers(action)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

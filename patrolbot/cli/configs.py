@@ -29,8 +29,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     sub = p.add_subparsers(dest="configs_command", metavar="ACTION")
-    show = sub.add_parser("show", help="print one configuration file (KIND/NAME, e.g. zenoh/lan)")
-    show.add_argument("name", metavar="KIND/NAME")
+    show = sub.add_parser(
+        "show", help="print one configuration file (KIND/NAME, e.g. zenoh/lan)",
+        description="Print the configuration file a name resolves to (the first folder of the search "
+                    "path that has it), to copy and edit.",
+        epilog="examples:\n  patrolbot configs show trajectories/fig5\n  patrolbot configs show zenoh/lan\n"
+               "  patrolbot configs show serve/example | sudo tee /etc/patrolbot/serve/robot.yaml",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    show.add_argument("name", metavar="KIND/NAME",
+                      help="a kind (robots, controllers, trajectories, sim, zenoh, serve, systemd) "
+                           "and a name")
     show.set_defaults(func=run_show)
     p.set_defaults(func=run_list)
 

@@ -19,16 +19,30 @@ RECOVER_EPILOG = """exit codes:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("log", help="inspect or recover MCAP logs",
-                              description="Inspect or recover patrolbot MCAP logs.")
+    p = subparsers.add_parser(
+        "log", help="inspect or recover MCAP logs",
+        description="Inspect or recover patrolbot MCAP logs (ACTION: info, recover).",
+        epilog="examples:\n  patrolbot log info run.mcap\n  patrolbot log recover run.mcap.active\n"
+               "  patrolbot log recover serve-20250101-120000.mcap.active -o salvaged.mcap",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="log_command", metavar="ACTION", required=True)
-    info = sub.add_parser("info", help="topics, message counts, duration and metadata of a log")
-    info.add_argument("file")
+    info = sub.add_parser(
+        "info", help="topics, message counts, duration and metadata of a log",
+        description="Print a log's topics with their message counts and schemas, its time span, "
+                    "metadata and attachments. An unfinished (.active) log is read sequentially.",
+        epilog="examples:\n  patrolbot log info run.mcap\n  patrolbot log info serve.mcap.active",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    info.add_argument("file", metavar="FILE", help="an MCAP log (x.mcap, x.mcap.active, x.recovered.mcap)")
     info.set_defaults(func=run_info)
     rec = sub.add_parser(
         "recover", help="salvage an unfinished log (e.g. x.mcap.active) into a valid file",
-        epilog=RECOVER_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    rec.add_argument("file")
+        description="Copy every readable record of an unfinished log (the writer was killed or the "
+                    "power went) into a finished, indexed MCAP file, marked as recovered so that "
+                    "`patrolbot report` says the run did not finish.",
+        epilog="examples:\n  patrolbot log recover run.mcap.active              # -> run.mcap\n"
+               "  patrolbot log recover crashed.mcap -o kept.mcap --force\n\n" + RECOVER_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    rec.add_argument("file", metavar="FILE", help="the unfinished log (x.mcap.active, or a damaged x.mcap)")
     rec.add_argument("-o", "--output", help="output file (default: x.mcap for x.mcap.active, "
                      "else x.recovered.mcap)")
     rec.add_argument("--force", action="store_true", help="overwrite the output if it exists")

@@ -19,7 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog="examples:\n  patrolbot replay run.mcap --prefix replay\n"
                "  patrolbot replay run.mcap --rate 0 --zenoh-connect tcp/127.0.0.1:7447",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("file")
+    p.add_argument("file", metavar="FILE", help="an MCAP log written by run, serve or demo (JSON records)")
     p.add_argument("--rate", type=float, default=1.0,
                    help="speed factor (default 1; 0 = as fast as possible)")
     p.add_argument("--loop", action="store_true", help="start again at the end (until Ctrl-C)")

@@ -10,6 +10,23 @@ import threading
 
 from ..errors import UsageError
 
+SIM_EPILOG = """examples:
+  patrolbot sim                                   # one robot on tcp 127.0.0.1:8101 (Ctrl-C stops it)
+  patrolbot sim --pty --json                      # on a pseudo-terminal, ready line as JSON
+  patrolbot sim --robots 3 --scenario case-b      # three robots on 8101..8103, +3 kg payload
+  patrolbot sim --lockstep --fault loss=10        # clients may step the clock; 10 % of packets lost
+  patrolbot sim --zenoh-config default            # ... and publish each robot's ground truth
+
+ground truth: with --zenoh-config FILE|default|lan|secured, --zenoh-connect or --zenoh-listen (or
+$ZENOH_CONFIG), each robot's true pose and speed is published on patrolbot/<robot>/sim/truth once
+per SIP period (with viz/truth and viz/truth_path for the 3D view); off by default and with
+--no-zenoh. --foxglove serves the same records to Foxglove. The emulator publishes no state/**
+itself: run `patrolbot serve tcp://127.0.0.1:8101` (or `patrolbot run`) beside it for the robot's
+own telemetry.
+exit codes: 0 stopped by SIGINT (Ctrl-C) or SIGTERM, its normal end (like serve); 1 the emulator
+threads died; 2 usage; 69 a port in use or Zenoh unavailable; 78 bad scenario or robot file.
+"""
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -57,12 +74,8 @@ def register(subparsers) -> None:
     from ._ros2 import add_ros2_arguments
 
     add_ros2_arguments(p, what="each robot's ground truth (<ns>/ground_truth, nav_msgs/Odometry)")
-    p.epilog = ("ground truth: with --zenoh-config FILE|default|lan|secured, --zenoh-connect or "
-                "--zenoh-listen (or $ZENOH_CONFIG), each robot's true pose and speed is published on "
-                "patrolbot/<robot>/sim/truth once per SIP period (with viz/truth and viz/truth_path for "
-                "the 3D view); off by default and with --no-zenoh. --foxglove serves the same records "
-                "to Foxglove. The emulator publishes no state/** itself: run `patrolbot serve "
-                "tcp://127.0.0.1:8101` (or `patrolbot run`) beside it for the robot's own telemetry.")
+    p.epilog = SIM_EPILOG
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.set_defaults(func=run)
 
 
