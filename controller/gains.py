@@ -91,9 +91,38 @@ def load_gains(law: str, name_or_path: str | Path | None = None, ts: float = TS_
         raise ConfigError(f"unknown controller {law!r}: known are {', '.join(LAW_GAINS)}")
     cls, default = LAW_GAINS[law]
     path = resolve_config("controllers", name_or_path or default)
-    gains: Any = build(cls, load_yaml(path), str(path))
+    data = load_yaml(path)
+    try:
+        gains: Any = build(cls, data, str(path))
+    except ConfigError:
+        other = _fits_another_law(cls, data)
+        if other is None:
+            raise
+        raise ConfigError(
+            f"{path.name} holds {other} gains ({', '.join(_own_keys(LAW_GAINS[other][0]))}), not "
+            f"gains for --controller {law}: run it with --controller {other}, or give {law} gains "
+            f"(--gains {default}, the default)") from None
     check_gains(gains, ts, str(path))
     return gains
+
+
+def _own_keys(cls: type) -> list[str]:
+    """The keys of a gains class that are not the shared limits."""
+    shared = {f.name for f in fields(_LawLimits)}
+    return [f.name for f in fields(cls) if f.name not in shared]
+
+
+def _fits_another_law(cls: type, data: dict[str, Any]) -> str | None:
+    """The first law whose gains class accepts `data` when `cls` does not (a mismatched --gains)."""
+    for law, (other, _) in LAW_GAINS.items():
+        if other is cls:
+            continue
+        try:
+            build(other, data, "gains")
+        except ConfigError:
+            continue
+        return law
+    return None
 
 
 def check_gains(gains: Any, ts: float = TS_DEFAULT, where: str = "gains") -> None:
