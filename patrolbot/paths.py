@@ -9,7 +9,7 @@ The search path, first match wins, one file at a time:
    in a source checkout that is the repository's top-level `configs/` folder itself).
 
 Every folder has the same layout (`robots/`, `controllers/`, `trajectories/`, `sim/`, `zenoh/`,
-`systemd/`). A user folder may hold only the files it changes or adds: a name it lacks is taken
+`serve/`, `systemd/`). A user folder may hold only the files it changes or adds: a name it lacks is taken
 from the next folder, finally from the bundled one. A name given as a path (it has a suffix or a
 separator, or names an existing file) is used as it is. Every reader of configuration goes through
 `resolve_config` / `config_files` so that the order is the same everywhere.
@@ -26,10 +26,10 @@ from .errors import ConfigError
 ENV_VAR = "PATROLBOT_CONFIGS"
 SYSTEM_DIR = Path("/etc/patrolbot")
 BUNDLE_PACKAGE = "patrolbot._configs"
-KINDS = ("robots", "controllers", "trajectories", "sim", "zenoh", "systemd")
+KINDS = ("robots", "controllers", "trajectories", "sim", "zenoh", "serve", "systemd")
 
 _SINGULAR = {"trajectories": "trajectory", "sim": "scenario", "robots": "robot", "zenoh": "zenoh profile",
-             "controllers": "controller gains file"}
+             "controllers": "gains file", "serve": "serve config"}
 
 _cli_dir: Path | None = None
 

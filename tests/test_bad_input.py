@@ -131,7 +131,7 @@ def test_unknown_robot_subclass_from_the_emulator_is_a_config_error():
         line = proc.stdout.readline()
         assert line, proc.stderr.read()
         tcp = json.loads(line)["tcp"]
-        p = _cli("run", f"tcp://{tcp}", "--trajectory", "circle", "--no-zenoh", "--timeout", "5")
+        p = _cli("run", f"tcp://{tcp}", "--trajectory", "circle", "--no-zenoh", "--timeout", "5", "--yes")
         _one_line(p, 78, "foo")
     finally:
         proc.terminate()

@@ -36,7 +36,7 @@ def test_kill_9_of_run_log_is_recoverable_and_loses_at_most_5s(tmp_path, capsys)
     active = log.with_name(log.name + ".active")
     proc = subprocess.Popen(
         [sys.executable, "-m", "patrolbot", "run", f"tcp://{server.endpoints[0]['tcp']}",
-         "--trajectory", "fig5", "--no-zenoh", "--log", str(log)],
+         "--trajectory", "fig5", "--no-zenoh", "--log", str(log), "--yes"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
     try:
         emu = server.robot(0)

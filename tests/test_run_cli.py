@@ -96,9 +96,11 @@ def test_run_bad_input_one_line(short, argv, code, needle):
 
 
 def test_run_unavailable_robot_and_scenario_on_tcp(short):
-    p = _cli("run", "tcp://127.0.0.1:1", "--trajectory", str(short), "--no-zenoh", "--timeout", "2")
+    # --yes: not sim://, so it could be a real robot (issue 11: confirmation or --yes)
+    p = _cli("run", "tcp://127.0.0.1:1", "--trajectory", str(short), "--no-zenoh", "--timeout", "2", "--yes")
     assert p.returncode == 69 and len(p.stderr.strip().splitlines()) == 1
-    p = _cli("run", "tcp://127.0.0.1:1", "--trajectory", str(short), "--no-zenoh", "--scenario", "slip")
+    p = _cli("run", "tcp://127.0.0.1:1", "--trajectory", str(short), "--no-zenoh", "--scenario", "slip",
+             "--yes")
     assert p.returncode == 2 and "sim://" in p.stderr
 
 

@@ -63,7 +63,7 @@ def test_signal_at_any_point_stops_disables_closes_and_finishes_the_log(recorded
     log = tmp_path / "run.mcap"
     proc = subprocess.Popen(
         [sys.executable, "-m", "patrolbot", "run", f"tcp://{server.endpoints[0]['tcp']}", "--trajectory",
-         "circle", "--no-zenoh", "--log", str(log), "--timeout", "10"],
+         "circle", "--no-zenoh", "--log", str(log), "--timeout", "10", "--yes"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
     try:
         if point == "sync":  # the first SYNC0 only

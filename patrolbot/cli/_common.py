@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import time
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..errors import UsageError
+from ..errors import IOFailure, UsageError
 
 if TYPE_CHECKING:
     from ..robot import Robot
@@ -17,14 +20,19 @@ ROBOT_HELP = (
 )
 
 
-def add_robot_argument(parser: argparse.ArgumentParser, *, positional: bool = True) -> None:
-    """Add ROBOT plus --baud, --timeout, --robot-id, --pose-source, --link-timeout."""
-    if positional:
+def add_robot_argument(parser: argparse.ArgumentParser, *, positional: bool | str = True) -> None:
+    """Add ROBOT plus --baud, --timeout, --robot-id, --pose-source, --link-timeout
+    (positional="optional": ROBOT may be left out, e.g. when a config file gives it)."""
+    if positional == "optional":
+        parser.add_argument("robot", metavar="ROBOT", nargs="?", default=None,
+                            help=ROBOT_HELP + "; may come from --config instead")
+    elif positional:
         parser.add_argument("robot", metavar="ROBOT", help=ROBOT_HELP)
     else:
         parser.add_argument("--robot", required=True, metavar="ROBOT", help=ROBOT_HELP)
-    parser.add_argument("--baud", type=int, default=None,
-                        help="serial baud rate to start at (default 9600, or the robot string's ?baud=)")
+    parser.add_argument("--baud", type=int, default=None, metavar="BAUD",
+                        help="serial baud rate to start at, bit/s (default 9600, or the robot string's "
+                             "?baud=)")
     parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="give up connecting after S seconds (default 10)")
     parser.add_argument("--robot-id", default=None,
@@ -56,3 +64,25 @@ def open_robot_from_args(args: argparse.Namespace, **kwargs: Any) -> Robot:
     )
     robot.connect()
     return robot
+
+
+def log_file(arg: str | None, command: str) -> str | None:
+    """`--log` of run and serve, the same way for both: FILE(.mcap) as given, or a folder (one that
+    exists, or a path ending in /) gets a fresh COMMAND-YYYYmmdd-HHMMSS.mcap inside it, so a restart
+    keeps the older logs. A folder that does not exist is refused (IOFailure, exit 74), never
+    created: a typo must not scatter logs into new folders."""
+    if arg is None:
+        return None
+    p = Path(arg).expanduser()
+    if arg.endswith(("/", os.sep)) or p.is_dir():
+        if not p.is_dir():
+            raise IOFailure(f"--log {arg}: no such folder (create it first)")
+        folder, out = p, str(p / time.strftime(f"{command}-%Y%m%d-%H%M%S.mcap"))
+    else:
+        folder, out = p.parent, str(p)
+        if not folder.is_dir():
+            raise IOFailure(f"--log {arg}: the folder {folder} does not exist (create it first; "
+                            "patrolbot does not create folders for a log)")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise IOFailure(f"--log {arg}: the folder {folder} is not writable")
+    return out

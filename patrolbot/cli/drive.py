@@ -7,8 +7,10 @@ import json
 import math
 import sys
 
-from ..errors import LinkError, UsageError
+from ..app import preflight
+from ..errors import LinkError, Terminated, UsageError
 from ._common import add_robot_argument, open_robot_from_args
+from .exits import EXIT_INTERRUPTED, EXIT_TERMINATED
 
 SETTLE_S = 3.0  # robot-time allowance to come to rest after the stop
 
@@ -17,7 +19,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "drive", help="drive a robot for a while, stop, report the pose change",
         description="Drive with VEL/RVEL or VEL2 for --duration seconds (robot time), stop, wait for rest, "
-                    "report start and final pose and the distance travelled. Ctrl-C stops the robot.",
+                    "report start and final pose and the distance travelled. Speeds are mm/s and deg/s "
+                    "(ARCOS's units); a speed below the firmware's resolution (a value typed in m/s) or "
+                    "above the robot's limit is refused, never clipped. Ctrl-C stops the robot and "
+                    "reports the final pose (exit 130).",
         epilog="examples:\n  patrolbot drive sim:// --vel 300 --duration 2\n"
                "  patrolbot drive tcp://127.0.0.1:8101 --vel 200 --rotvel 10 --duration 3 --json\n"
                "  patrolbot drive /dev/ttyUSB0 --wheels 200,400 --duration 1",
@@ -25,11 +30,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_robot_argument(p)
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--vel", type=float, metavar="MM_S", help="translational velocity, mm/s")
-    g.add_argument("--wheels", metavar="L,R", help="left,right wheel velocities, mm/s (VEL2)")
+    g.add_argument("--vel", type=float, metavar="MM_S",
+                   help="translational velocity in mm/s (ARCOS's unit: 300 is 0.3 m/s)")
+    g.add_argument("--wheels", metavar="L_MM_S,R_MM_S",
+                   help="left,right wheel velocities in mm/s (VEL2; resolution Vel2Divisor, 20 mm/s)")
     p.add_argument("--rotvel", type=float, default=0.0, metavar="DEG_S",
-                   help="rotational velocity with --vel, deg/s (+ ccw)")
-    p.add_argument("--duration", type=float, required=True, metavar="S", help="how long to drive, s")
+                   help="rotational velocity with --vel, in deg/s (+ ccw; 10 is 0.17 rad/s)")
+    p.add_argument("--duration", type=float, required=True, metavar="S",
+                   help="how long to drive, in seconds of robot time")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
 
@@ -56,39 +64,62 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--vel and --rotvel must be finite numbers")
     if wheels is not None and args.rotvel:
         raise UsageError("--rotvel goes with --vel, not with --wheels")
+    if wheels is not None:
+        for flag, v in (("--wheels (left)", wheels[0]), ("--wheels (right)", wheels[1])):
+            preflight.check_speed_mm_s(flag, v)
+    else:
+        preflight.check_speed_mm_s("--vel", args.vel)
+        preflight.check_rotvel_deg_s("--rotvel", args.rotvel)
     robot = open_robot_from_args(args)
     sips = 0
     distance = 0.0
     stopped = False
+    interrupted: str | None = None
+    sent = False
+    start = last = None
     try:
-        start = robot.next_state(timeout=2.0)
+        lim = robot.limits  # refused above the robot's limits, never clipped
+        if wheels is not None:
+            div = robot.params.client.vel2_divisor if robot.params is not None else 20
+            for flag, v in (("--wheels (left)", wheels[0]), ("--wheels (right)", wheels[1])):
+                preflight.check_speed_mm_s(flag, v, lim.trans_max, resolution_mm_s=div,
+                                           what=f"VEL2 (Vel2Divisor {div})")
+        else:
+            preflight.check_speed_mm_s("--vel", args.vel, lim.trans_max)
+            preflight.check_rotvel_deg_s("--rotvel", args.rotvel, lim.rot_max)
+        start = last = robot.next_state(timeout=2.0)
         prev = _pose(start)
         t0 = start.robot_time
-        sent = (robot.vel2(*wheels) if wheels is not None else robot.vel_rotvel(args.vel, args.rotvel))
-        last = start
-        while last.robot_time - t0 < args.duration:
-            last = robot.next_state(timeout=2.0)
-            sips += 1
-            p = _pose(last)
-            distance += math.hypot(p.x - prev.x, p.y - prev.y)
-            prev = p
+        try:
+            sent = (robot.vel2(*wheels) if wheels is not None else robot.vel_rotvel(args.vel, args.rotvel))
+            while last.robot_time - t0 < args.duration:
+                last = robot.next_state(timeout=2.0)
+                sips += 1
+                p = _pose(last)
+                distance += math.hypot(p.x - prev.x, p.y - prev.y)
+                prev = p
+        except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (Terminated): stop, then report
+            interrupted = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
         robot.stop()
         t_stop = last.robot_time
-        while last.robot_time - t_stop < SETTLE_S:
-            last = robot.next_state(timeout=2.0)
-            sips += 1
-            p = _pose(last)
-            distance += math.hypot(p.x - prev.x, p.y - prev.y)
-            prev = p
-            if abs(last.v) < 0.002 and abs(last.w) < 0.005 and last.robot_time - t_stop > 0.15:
-                stopped = True
-                break
+        try:
+            while last.robot_time - t_stop < SETTLE_S:
+                last = robot.next_state(timeout=2.0)
+                sips += 1
+                p = _pose(last)
+                distance += math.hypot(p.x - prev.x, p.y - prev.y)
+                prev = p
+                if abs(last.v) < 0.002 and abs(last.w) < 0.005 and last.robot_time - t_stop > 0.15:
+                    stopped = True
+                    break
+        except KeyboardInterrupt as exc:  # a second one: report what is known now
+            interrupted = interrupted or ("SIGTERM" if isinstance(exc, Terminated) else "SIGINT")
         final = last
         health = robot.health
     except LinkError:
         raise
     finally:
-        robot.close()
+        robot.close()  # VEL 0, RVEL 0, ENABLE 0, CLOSE
     sp, fp = _pose(start), _pose(final)
     out = {
         "robot": args.robot,
@@ -101,20 +132,26 @@ def run(args: argparse.Namespace) -> int:
         "final": {"x": fp.x, "y": fp.y, "theta": fp.theta},
         "distance_m": distance,
         "stopped": stopped,
+        "interrupted": interrupted,
         "pose_source": args.pose_source,
         "truth_final": (None if final.truth is None
                         else {"x": final.truth.x, "y": final.truth.y, "theta": final.truth.theta}),
         "sips": sips,
         "checksum_errors": health.checksum_errors,
     }
+    code = {None: 0, "SIGINT": EXIT_INTERRUPTED, "SIGTERM": EXIT_TERMINATED}[interrupted]
     if args.json:
         json.dump(out, sys.stdout)
         sys.stdout.write("\n")
-        return 0
+        return code
     if not sent:
         print("warning: the robot refused the motion command (motors disabled or e-stop pressed)")
     print(f"start   x {sp.x:+.3f} m  y {sp.y:+.3f} m  theta {math.degrees(sp.theta):+.1f} deg")
     print(f"final   x {fp.x:+.3f} m  y {fp.y:+.3f} m  theta {math.degrees(fp.theta):+.1f} deg")
     rest = "" if stopped else ", not yet at rest"
-    print(f"driven  {distance:.3f} m in {args.duration:g} s ({sips} SIPs){rest}")
-    return 0
+    driven = f"{last.robot_time - t0:.1f} s of {args.duration:g} s" if interrupted else f"{args.duration:g} s"
+    print(f"driven  {distance:.3f} m in {driven} ({sips} SIPs){rest}")
+    if interrupted:
+        print(f"interrupted ({interrupted}): robot stopped{'' if stopped else ' (still slowing down)'}, "
+              "motors disabled, link closed")
+    return code

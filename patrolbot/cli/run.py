@@ -8,26 +8,42 @@ import math
 import sys
 from typing import TYPE_CHECKING, Any
 
-from ..errors import UsageError
-from ._common import ROBOT_HELP
+from ..app import preflight
+from ..errors import PatrolbotError, UsageError
+from ._common import ROBOT_HELP, log_file
+from ._progress import ProgressLine, is_tty, tracking_progress
 
 if TYPE_CHECKING:
     from controller.loop import RunResult
 
 CONTROLLERS = ("smc", "smc-paper", "smc-paper-surface", "kanayama")
 
+
+class NotConfirmed(PatrolbotError):
+    """The person at the terminal did not confirm the run (exit 1)."""
+
 EPILOG = """examples:
   patrolbot run sim:// --trajectory fig5
   patrolbot run sim://case-b --trajectory fig5 --initial-error 0.3,0.3,0 --json
   patrolbot run sim:// --trajectory circle --controller kanayama --log circle.mcap
-  patrolbot run tcp://127.0.0.1:8101 --trajectory fig5 --command vel2
+  patrolbot run tcp://127.0.0.1:8101 --trajectory fig5 --dry-run     # check everything, move nothing
+  patrolbot run tcp://127.0.0.1:8101 --trajectory fig5 --command vel2 --yes
   patrolbot run /dev/ttyUSB0 --trajectory my-path.yaml --pose-source encoder
-  patrolbot run tcp://127.0.0.1:8101 --trajectory fig5 --resume 5
+  patrolbot run tcp://127.0.0.1:8101 --trajectory fig5 --resume 5 --log runs/
 
+Before the robot moves the trajectory is checked (a path larger than --max-extent or longer than
+--max-duration, or an --initial-error beyond 2 m, is taken for a unit mistake and refused) and
+summed up in one line (length, duration, extent, peak speeds). On a real robot (serial or tcp://,
+anything but sim://) it then asks for a confirmation on the terminal; --yes skips the question
+(needed when stdin is not a terminal). --dry-run checks everything, connects with the motors off,
+reports the robot and moves nothing.
 On sim:// the emulator runs in lockstep (as fast as possible) unless --realtime; on tcp:// and
-serial robots the loop runs in real time, one control step per SIP (Ts = 100 ms).
-exit codes: 0 completed, 1 aborted (stale link, refused motion, error), 130/143 interrupted,
-2 usage, 69 robot unavailable, 74 log not writable, 78 bad configuration.
+serial robots the loop runs in real time, one control step per SIP (Ts = 100 ms). On a terminal a
+progress line shows the trajectory time, the distance driven and the tracking errors (stderr;
+not with --json).
+exit codes: 0 completed (or a dry run that found nothing wrong), 1 aborted (stale link, refused
+motion, error) or not confirmed, 130/143 interrupted, 2 usage, 69 robot unavailable, 74 log not
+writable, 78 bad configuration (also a trajectory file that is missing or implausible).
 """
 
 
@@ -42,22 +58,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("robot", metavar="ROBOT", help=ROBOT_HELP)
     p.add_argument("--trajectory", required=True, metavar="NAME|FILE",
                    help="a name under configs/trajectories/ (fig5, fig5-fast, circle, figure8, "
-                        "rounded-square) or a YAML file")
+                        "rounded-square) or a YAML file (metres, m/s, rad/s)")
     p.add_argument("--controller", choices=CONTROLLERS, default="smc",
                    help="smc (corrected, default), smc-paper (the paper's (27)-(29) as printed), "
                         "smc-paper-surface (the paper's lateral surface), kanayama (baseline)")
     p.add_argument("--gains", metavar="NAME|FILE", help="gains file (default: the controller's own "
                    "under configs/controllers/)")
-    p.add_argument("--initial-error", default="0,0,0", metavar="X,Y,THETA_DEG",
-                   help="start that far off the reference, in its frame: m ahead, m left, degrees "
-                        "(default 0,0,0; the paper's Fig. 9 is 0.3,0.3,0)")
+    p.add_argument("--initial-error", default="0,0,0", metavar="X_M,Y_M,THETA_DEG",
+                   help="start that far off the reference, in its frame: X metres ahead, Y metres left, "
+                        "THETA degrees (default 0,0,0; the paper's Fig. 9 is 0.3,0.3,0; at most 2 m)")
     p.add_argument("--pose-source", choices=("sip", "encoder"), default="sip",
                    help="pose from the SIP odometry (default) or the encoder-tick estimator")
     p.add_argument("--command", dest="command_mode", choices=("vel", "vel2"), default="vel",
                    help="VEL + RVEL (default) or VEL2 wheel speeds from (30)")
     p.add_argument("--settle", type=float, default=5.0, metavar="S",
                    help="keep tracking S seconds after the reference ends (default 5)")
-    p.add_argument("--log", metavar="FILE.mcap", help="write an MCAP log of the run")
+    p.add_argument("--log", metavar="FILE.mcap|DIR/",
+                   help="write an MCAP log of the run; a folder gets run-YYYYmmdd-HHMMSS.mcap inside it "
+                        "(the folder must exist)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object (last line)")
     p.add_argument("--realtime", action="store_true",
                    help="on sim://, run in real time instead of lockstep")
@@ -70,7 +88,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-anchor", action="store_true",
                    help="use the trajectory in the odometry frame as written (default: anchored at "
                         "the robot's start pose plus --initial-error)")
-    p.add_argument("--baud", type=int, default=None, help="serial baud rate to start at")
+    p.add_argument("--baud", type=int, default=None, metavar="BAUD",
+                   help="serial baud rate to start at (bit/s)")
     p.add_argument("--timeout", type=float, default=10.0, metavar="S",
                    help="give up connecting after S seconds (default 10)")
     p.add_argument("--robot-id", default=None, help="robot id for topics and logs")
@@ -82,6 +101,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="on a stale link or link loss, stay stopped, reconnect and resume the "
                         "trajectory where it paused if fresh state comes within S seconds "
                         "(default 0: abort); the result counts resumes/outage_s and is degraded")
+    safety = p.add_argument_group("before the robot moves")
+    safety.add_argument("-y", "--yes", action="store_true",
+                        help="on a real robot (not sim://), start without asking for a confirmation")
+    safety.add_argument("--dry-run", action="store_true",
+                        help="check the trajectory, gains, configuration and log path, connect with the "
+                             "motors off and report the robot; move nothing")
+    safety.add_argument("--max-extent", type=float, default=preflight.MAX_EXTENT_M, metavar="M",
+                        help=f"refuse a trajectory wider or taller than M metres (default "
+                             f"{preflight.MAX_EXTENT_M:g}: waypoints in mm or cm are caught)")
+    safety.add_argument("--max-duration", type=float, default=preflight.MAX_DURATION_S, metavar="S",
+                        help=f"refuse a trajectory longer than S seconds "
+                             f"(default {preflight.MAX_DURATION_S:g})")
     from ..telemetry.zenoh_config import add_zenoh_arguments
     from ._foxglove import add_foxglove_argument
 
@@ -94,14 +125,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def parse_initial_error(text: str) -> tuple[float, float, float]:
-    """'X,Y,THETA_DEG' -> (m, m, rad)."""
+    """'X,Y,THETA_DEG' -> (m, m, rad), refused when it is implausible (a unit mistake)."""
     try:
         x, y, th = (float(v) for v in text.split(","))
     except ValueError:
-        raise UsageError(f"--initial-error {text!r}: expected X,Y,THETA_DEG, e.g. 0.3,0.3,0") from None
+        raise UsageError(f"--initial-error {text!r}: expected X_M,Y_M,THETA_DEG, e.g. 0.3,0.3,0") from None
     if not all(math.isfinite(v) for v in (x, y, th)):
         raise UsageError(f"--initial-error {text!r}: values must be finite")
-    return x, y, math.radians(th)
+    ie = (x, y, math.radians(th))
+    preflight.check_initial_error(ie)
+    return ie
 
 
 def _positive(name: str, value: float) -> float:
@@ -118,13 +151,29 @@ def run(args: argparse.Namespace) -> int:
     _positive("--stale", args.stale)
     if not (math.isfinite(args.resume) and args.resume >= 0):
         raise UsageError(f"--resume must be >= 0 seconds, got {args.resume}")
+    for flag, value in (("--max-extent", args.max_extent), ("--max-duration", args.max_duration)):
+        if not (math.isfinite(value) and value > 0):
+            raise UsageError(f"{flag} must be a positive number, got {value}")
     ie = parse_initial_error(args.initial_error)
+    sim = _is_sim(args)
+    ref = _check_plan(args, sim)
+    args.log = log_file(args.log, "run")
+    plan = preflight.summary(ref, ie, args.settle)
+    say = (lambda *a: print(*a, file=sys.stderr, flush=True)) if args.json else \
+        (lambda *a: print(*a, flush=True))
+    say(preflight.format_summary(plan))
+    if args.dry_run:
+        return _dry_run(args, ref, plan, say)
+    if not sim and not args.yes:
+        _confirm(args)
     from ._foxglove import foxglove_from_args
 
     fox = foxglove_from_args(args)  # a taken port fails now (69), before the robot is opened
+    progress = ProgressLine(enabled=not args.json)
     try:
-        result = _run(args, ie, fox)
+        result = _run(args, ie, fox, tracking_progress(progress, ref.duration + args.settle))
     finally:
+        progress.clear()
         if fox is not None:
             fox.close()
     out = result.as_dict()
@@ -140,7 +189,99 @@ def run(args: argparse.Namespace) -> int:
     return 1 if result.aborted else 0
 
 
-def _run(args: argparse.Namespace, ie: tuple[float, float, float], fox: Any) -> RunResult:
+def _is_sim(args: argparse.Namespace) -> bool:
+    from ..app import simlink
+    from ..transport import parse_robot
+
+    simlink.register()
+    sim = parse_robot(args.robot, args.baud).scheme == simlink.SIM_SCHEME.name
+    if not sim and args.scenario:
+        raise UsageError(f"--scenario needs a sim:// robot, not {args.robot!r}")
+    if not sim and args.sim_set:
+        raise UsageError("--set overrides need a sim:// robot")
+    return sim
+
+
+def _check_plan(args: argparse.Namespace, sim: bool) -> Any:
+    """Everything that can be checked before the robot is opened: the trajectory (within the
+    robot's limits and the plausibility bounds), the gains for the controller, the scenario and
+    the Zenoh configuration. -> the Reference."""
+    from controller.laws import make_law
+    from controller.trajectory import RobotLimits, load_trajectory
+
+    from ..params import load_robot_params
+    from ..paths import resolve_config
+    from ._ros2 import check_zenoh
+
+    params = load_robot_params(args.robot_params or "patrolbot")
+    ref = load_trajectory(args.trajectory, robot_limits=RobotLimits.from_params(params))
+    preflight.check_reference(ref, str(resolve_config("trajectories", args.trajectory)),
+                              preflight.Bounds(args.max_extent, args.max_duration))
+    make_law(args.controller, args.gains, params, ts=ref.ts)
+    if sim:
+        from sim_server.scenario import load_scenario
+
+        from ..transport import parse_robot
+
+        load_scenario(args.scenario or parse_robot(args.robot).target or "nominal", args.sim_set or None)
+    check_zenoh(args)
+    if not getattr(args, "no_zenoh", False):
+        from ..telemetry.zenoh_config import zenoh_from_args
+
+        zenoh_from_args(args)
+    return ref
+
+
+def _confirm(args: argparse.Namespace) -> None:
+    """A real robot is about to move: ask on the terminal, or refuse without one."""
+    if not is_tty(sys.stdin):
+        raise UsageError(f"{args.robot} is not sim://, so it may be a real robot: give --yes to start "
+                         "without a confirmation (stdin is not a terminal), or --dry-run to check "
+                         "without moving")
+    print(f"patrolbot run: {args.robot} is not sim://, so it may be a real robot, and it is about to "
+          "drive this trajectory: make room and keep the e-stop in reach. Start? [y/N] ", end="",
+          file=sys.stderr, flush=True)
+    answer = sys.stdin.readline().strip().lower()
+    if answer not in ("y", "yes"):
+        raise NotConfirmed("not started (not confirmed): nothing moved")
+
+
+def _dry_run(args: argparse.Namespace, ref: Any, plan: dict[str, Any], say: Any) -> int:
+    """Connect with the motors off, report the robot, close; no motion command is sent."""
+    from ..app import simlink
+    from ..robot import Robot
+
+    simlink.register()
+    robot_str = "sim://" + args.scenario if args.scenario else args.robot
+    options = {"overrides": list(args.sim_set)} if args.sim_set else {}
+    robot = Robot(robot_str, baud=args.baud, enable_motors=False, lockstep=False,
+                  robot_id=args.robot_id, connect_timeout_s=args.timeout,
+                  tcp_connect_timeout_s=min(3.0, args.timeout), link_timeout_s=args.link_timeout,
+                  transport_options=options)
+    robot.connect()
+    try:
+        found = preflight.robot_check(robot, ref)
+    finally:
+        robot.close()
+    if args.json:
+        print(json.dumps({"dry_run": True, "trajectory": plan, "robot": found,
+                          "log": args.log, "ok": not found["problems"]}, separators=(",", ":")))
+    else:
+        motors = {None: "unknown", True: "enabled", False: "disabled"}[found["motors_enabled"]]
+        batt = "unknown" if found["battery_v"] is None else f"{found['battery_v']:.1f} V"
+        say(f"robot {found['robot_id']} ({found['name']} / {found['subclass']}) on {found['robot']}: "
+            f"battery {batt}, motors {motors}, limits {found['limits_mm_s_deg_s'][0]:g} mm/s and "
+            f"{found['limits_mm_s_deg_s'][1]:g} deg/s")
+        for problem in found["problems"]:
+            say(f"problem: {problem}")
+        if args.log:
+            say(f"log would be written to {args.log}")
+    say("dry run: " + ("nothing wrong found" if not found["problems"] else "the run would not go well")
+        + "; nothing moved")
+    return 0 if not found["problems"] else 1
+
+
+def _run(args: argparse.Namespace, ie: tuple[float, float, float], fox: Any, on_cycle: Any) -> RunResult:
     from ..app.runner import run_tracking
     from ._ros2 import run_setup
 
@@ -153,7 +294,7 @@ def _run(args: argparse.Namespace, ie: tuple[float, float, float], fox: Any) -> 
         sim_overrides=args.sim_set or None, log_path=log_path, sinks=sinks,
         robot_params=args.robot_params, robot_id=args.robot_id, baud=args.baud,
         connect_timeout_s=args.timeout, link_timeout_s=args.link_timeout, stale_s=args.stale,
-        resume_s=args.resume,
+        resume_s=args.resume, on_cycle=on_cycle,
         anchor=not args.no_anchor)
 
 
