@@ -15,7 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..errors import IOFailure
+from ..errors import IOFailure, UsageError
+from ._progress import ProgressLine, tracking_progress
+from .exits import EXIT_INTERRUPTED, EXIT_TERMINATED
 
 log = logging.getLogger("patrolbot.demo")
 
@@ -38,6 +40,7 @@ RUNS = (
 )
 
 PAPER_FIG9_RECOVERY_S = 10.0
+FIG5_TOTAL_S = 35.5  # fig5 (30.5 s) plus the default 5 s settle: the progress line's 100 %
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -49,8 +52,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "(+3 kg payload) and from the Fig. 9 initial error (0.3 m, 0.3 m, 0). Prints a "
                     "Table II-style table beside the paper's numbers, writes the MCAP logs and the "
                     "plots to a folder. Lockstep (fast) unless --realtime.",
-        epilog="exit codes: 0 all three runs within their bars (A: every figure <= 50 % of the "
-               "paper's, B: <= 100 %, Fig. 9: converged within 10 s), 1 otherwise.",
+        epilog="examples:\n"
+               "  patrolbot demo                          # lockstep, a few seconds\n"
+               "  patrolbot demo --realtime --out demo/   # watch it at 10 Hz (about 110 s)\n"
+               "  patrolbot demo --no-plots --json --no-zenoh\n\n"
+               "--out takes a new or empty folder, or an earlier demo's folder (its files are "
+               "replaced); a demo that fails at its start leaves no folder behind. On a terminal a "
+               "progress line follows each run. Ctrl-C stops the run in progress and skips the rest "
+               "(exit 130).\n"
+               "exit codes: 0 all three runs within their bars (A: every figure <= 50 % of the "
+               "paper's, B: <= 100 %, Fig. 9: converged within 10 s), 1 otherwise, 130/143 "
+               "interrupted, 2 a bad --out, 69 Zenoh endpoint unavailable, 74 folder not writable.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--realtime", action="store_true", help="run in real time (to watch it live)")
     p.add_argument("--out", metavar="DIR",
@@ -132,21 +145,71 @@ def _zenoh(args: argparse.Namespace) -> Any:
         return None
 
 
+DEMO_FILES = ("summary.json",)  # besides <run>.mcap (and .active, .ros2.mcap) and <run>-plots/
+
+
+def _demo_entries(out: Path) -> list[Path]:
+    """The files and folders a demo writes into `out` (those of an earlier demo, to replace)."""
+    names = set(DEMO_FILES)
+    for spec in RUNS:
+        names |= {f"{spec.key}.mcap", f"{spec.key}.mcap.active", f"{spec.key}-plots"}
+    return [out / n for n in sorted(names) if (out / n).exists()]
+
+
+def _prepare_out(out: Path) -> tuple[bool, list[Path]]:
+    """Check --out before anything runs: a new or empty folder, or a previous demo's (whose demo
+    files are replaced: no old figure stays beside new logs). -> (the folder exists already,
+    the earlier demo's entries to remove)."""
+    if not out.exists():
+        return False, []
+    if not out.is_dir():
+        raise UsageError(f"--out {out}: not a folder")
+    try:
+        entries = sorted(out.iterdir())
+    except OSError as exc:
+        raise IOFailure(f"{out}: cannot read the folder ({exc.strerror})") from None
+    ours = _demo_entries(out)
+    others = [e for e in entries if e not in ours]
+    if others:
+        raise UsageError(f"--out {out} holds files that are not a demo's (e.g. {others[0].name}): give a "
+                         "new or empty folder, or the folder of an earlier demo (its files are replaced)")
+    return True, ours
+
+
+def _remove(entries: list[Path]) -> None:
+    import shutil
+
+    for e in entries:
+        try:
+            shutil.rmtree(e) if e.is_dir() and not e.is_symlink() else e.unlink()
+        except OSError as exc:
+            raise IOFailure(f"{e}: cannot remove the earlier demo's file ({exc.strerror})") from None
+
+
 def run(args: argparse.Namespace) -> int:
     from ..app.runner import run_tracking
 
     out = Path(args.out) if args.out else Path.cwd() / time.strftime("patrolbot-demo-%Y%m%d-%H%M%S")
+    existed, old = _prepare_out(out)
+    session = _zenoh(args)  # before the folder is made: a Zenoh failure leaves nothing behind
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
+        if session is not None:
+            session.close()
         raise IOFailure(f"{out}: cannot create the output folder ({exc.strerror})") from None
-    session = _zenoh(args)
     t0 = time.monotonic()
     results: list[tuple[DemoRun, dict[str, Any]]] = []
-    say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    say = (lambda *a: print(*a, file=sys.stderr, flush=True)) if args.json else \
+        (lambda *a: print(*a, flush=True))
     mode = "real time" if args.realtime else "lockstep"
+    if old:
+        _remove(old)
+        say(f"patrolbot demo: replacing the earlier demo's files in {out}")
     say(f"patrolbot demo: fig5 (a reconstruction of the paper's Fig. 5), corrected SMC, {mode}; "
         f"output in {out}")
+    progress = ProgressLine(enabled=not args.json)
+    interrupted: str | None = None
     try:
         for spec in RUNS:
             sinks = None
@@ -157,19 +220,35 @@ def run(args: argparse.Namespace) -> int:
                     return [ZenohSink(None, robot_id, "demo", session=_s)]
             res = run_tracking(
                 "sim://" + spec.scenario, "fig5", controller="smc", initial_error=spec.initial_error,
-                realtime=True if args.realtime else None, log_path=out / f"{spec.key}.mcap", sinks=sinks)
+                realtime=True if args.realtime else None, log_path=out / f"{spec.key}.mcap", sinks=sinks,
+                on_cycle=tracking_progress(progress, FIG5_TOTAL_S, f"{spec.short:<12}"))
+            progress.clear()
             d = res.as_dict()
+            if d.get("interrupted"):
+                interrupted = d["interrupted"]
+                say(f"  {spec.title:<28} INTERRUPTED ({interrupted}) after {d['cycles']} cycles: robot "
+                    f"stopped, log finished")
+                break
             ok, what = passed(spec, d)
             d["passed"], d["bar"], d["title"] = ok, what, spec.title
             results.append((spec, d))
             say(f"  {spec.title:<28} {'PASS' if ok else 'FAIL'}  {what}  "
                 f"({d['cycles']} cycles, {d['wall_s']:.1f} s)")
+    except BaseException:
+        progress.clear()
+        if not existed and not results:
+            _remove_if_empty(out)  # a demo that failed at its start leaves no empty folder
+        raise
     finally:
         if session is not None:
             try:
                 session.close()
             except Exception as exc:
                 log.warning("closing zenoh session: %s", exc)
+    if interrupted is not None:
+        left = [spec.title for spec in RUNS[len(results) + 1:]]
+        say(f"patrolbot demo: interrupted; not run: {', '.join(left) or 'nothing'}; logs so far in {out}")
+        return EXIT_TERMINATED if interrupted == "SIGTERM" else EXIT_INTERRUPTED
     plots: dict[str, list[str]] = {}
     plots_skipped = None
     if not args.no_plots:
@@ -198,6 +277,14 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, separators=(",", ":")))
     return 0 if summary["passed"] else 1
+
+
+def _remove_if_empty(out: Path) -> None:
+    try:
+        if out.is_dir() and not any(out.iterdir()):
+            out.rmdir()
+    except OSError:
+        pass
 
 
 def _plots(out: Path, results: list[tuple[DemoRun, dict[str, Any]]]) -> dict[str, list[str]]:
