@@ -229,26 +229,34 @@ def unit_settings() -> dict[str, list[str]]:
 
 
 def test_the_systemd_unit_runs_the_wheel_install_with_a_command_line_the_cli_accepts(tmp_path, monkeypatch):
-    from patrolbot.cli import build_parser
-    from patrolbot.telemetry.zenoh_config import zenoh_config
+    # issue 11: the unit reads the service's settings from a serve config (`--config robot`, i.e.
+    # /etc/patrolbot/serve/robot.yaml) instead of ${PATROLBOT_ROBOT} and $ZENOH_CONFIG
+    from patrolbot.cli import _serve_config, build_parser
+    from patrolbot.telemetry.zenoh_config import zenoh_from_args
 
     unit = unit_settings()
-    env = dict(v.split("=", 1) for v in unit["Environment"])
     exe, *argv = unit["ExecStart"][0].split()
     assert exe == "/opt/patrolbot/venv/bin/patrolbot"  # the console script of a venv install
-    argv = [a.replace("${PATROLBOT_ROBOT}", env["PATROLBOT_ROBOT"]) for a in argv]
     args = build_parser().parse_args(argv)
-    assert args.command == "serve" and args.robot == env["PATROLBOT_ROBOT"]
-    assert args.log == "/var/lib/patrolbot/"
+    assert args.command == "serve" and args.config == "robot" and args.robot is None
     assert unit["Type"] == ["notify"] and unit["Restart"] == ["on-failure"]
     assert unit["RestartPreventExitStatus"] == ["78"] and unit["KillSignal"] == ["SIGTERM"]
-    # ZENOH_CONFIG names a profile that the admin puts in /etc/patrolbot/zenoh/ (docs/robot-pc.md)
+    assert unit["StateDirectory"] == ["patrolbot"] and "/var/lib/patrolbot" in unit["ReadWritePaths"][0]
     etc = tmp_path / "etc-patrolbot"
     monkeypatch.setattr(paths, "SYSTEM_DIR", etc)
     monkeypatch.delenv(paths.ENV_VAR, raising=False)
-    monkeypatch.setenv("ZENOH_CONFIG", env["ZENOH_CONFIG"])
+    monkeypatch.delenv("ZENOH_CONFIG", raising=False)
+    with pytest.raises(ConfigError, match="unknown serve config 'robot'"):  # exit 78: not retried
+        _serve_config.apply(build_parser().parse_args(argv))
+    # docs/robot-pc.md step 3: the example, copied to /etc/patrolbot/serve/robot.yaml, and a
+    # Zenoh profile `robot` beside it
+    put(etc, "serve", "robot.yaml", (paths.bundled_dir() / "serve" / "example.yaml").read_text())
+    args = build_parser().parse_args(argv)
+    assert _serve_config.apply(args) == etc / "serve" / "robot.yaml"
+    assert args.robot.startswith("/dev/serial/by-id/") and args.log == "/var/lib/patrolbot/"
+    assert args.zenoh_config == "robot" and args.cmd_timeout == 0.5
     with pytest.raises(ConfigError, match="unknown zenoh profile 'robot'"):
-        zenoh_config()
+        zenoh_from_args(args)
     put(etc, "zenoh", "robot.yaml", (paths.bundled_dir() / "zenoh" / "lan.yaml").read_text())
-    assert profile_path(env["ZENOH_CONFIG"]) == etc / "zenoh" / "robot.yaml"
-    zenoh_config()  # parses
+    assert profile_path("robot") == etc / "zenoh" / "robot.yaml"
+    zenoh_from_args(args)  # parses

@@ -40,9 +40,14 @@ def add_ros2_arguments(parser: argparse.ArgumentParser, *, cmd_vel: bool = False
                             "Foxglove), or both (the ROS 2 log beside it as NAME.ros2.mcap)")
 
 
+def section(args: argparse.Namespace) -> dict[str, Any]:
+    """The `ros2:` section of `serve --config` (already checked against Ros2Options), or {}."""
+    return dict(getattr(args, "ros2_section", None) or {})
+
+
 def wanted(args: argparse.Namespace) -> bool:
-    """--ros2 given."""
-    return bool(getattr(args, "ros2", False))
+    """--ros2 given, or `ros2: {enabled: true}` in the serve config."""
+    return bool(getattr(args, "ros2", False) or section(args).get("enabled", False))
 
 
 def log_format(args: argparse.Namespace) -> str:
@@ -50,7 +55,8 @@ def log_format(args: argparse.Namespace) -> str:
 
 
 def options(args: argparse.Namespace, **extra: Any) -> Any:
-    """Ros2Options from the flags (UsageError naming the flag; the extra must be installed)."""
+    """Ros2Options from the `ros2:` section of a serve config with the flags on top (UsageError
+    naming the flag; the extra must be installed)."""
     from ..ros2 import require
     from ..ros2.options import build_ros2_options
 
@@ -58,7 +64,7 @@ def options(args: argparse.Namespace, **extra: Any) -> Any:
     given = {k: getattr(args, a, None) for k, a in pairs}
     given = {k: v for k, v in given.items() if v is not None}
     check_zenoh(args)
-    data: dict[str, Any] = {"enabled": wanted(args), **given, **extra}
+    data: dict[str, Any] = {**section(args), "enabled": wanted(args), **given, **extra}
     try:
         opts = build_ros2_options(data, "ros2")
     except ConfigError as exc:
@@ -135,14 +141,30 @@ def zenoh_sinks(args: argparse.Namespace, process: str = "run", extra: list[Any]
         return (lambda robot_id: list(extra)) if extra else None
     from ..telemetry.zenoh_config import zenoh_from_args
 
-    zenoh_from_args(args)  # a bad --zenoh-config fails now, before the robot is opened
+    conf = zenoh_from_args(args)  # a bad --zenoh-config fails now, before the robot is opened
+    session = early_session(args, conf)
 
     def make(robot_id: str) -> list[Any]:
-        from ..telemetry.zenoh_sink import sink_from_args
+        from ..telemetry.zenoh_sink import ZenohSink, sink_from_args
 
+        if session is not None:
+            return [ZenohSink(None, robot_id, process, session=session, owns_session=True), *extra]
         return [sink_from_args(args, robot_id, process), *extra]
 
     return make
+
+
+def early_session(args: argparse.Namespace, conf: Any) -> Any:
+    """The Zenoh session opened now when the flags asked for Zenoh explicitly (an endpoint that
+    cannot be had fails with exit 69 before the robot is opened), else None (opened later, and
+    a failure only disables live telemetry)."""
+    from ..telemetry.zenoh_config import zenoh_explicit
+
+    if conf is None or not zenoh_explicit(args):
+        return None
+    from ..telemetry.zenoh_sink import open_session
+
+    return open_session(conf)
 
 
 def run_setup(args: argparse.Namespace, process: str = "run", extra: list[Any] | None = None
@@ -164,13 +186,16 @@ def run_setup(args: argparse.Namespace, process: str = "run", extra: list[Any] |
     conf = zenoh_from_args(args)
     if conf is not None and wanted(args):
         enable_timestamping(conf)
+    session = early_session(args, conf)
 
     def make(robot_id: str) -> list[Any]:
         from ..telemetry.zenoh_sink import ZenohSink
 
         out: list[Any] = []
         if conf is not None:
-            zsink = ZenohSink(conf, robot_id, process, required=wanted(args) or zenoh_explicit(args))
+            zsink = ZenohSink(None if session is not None else conf, robot_id, process,
+                              required=wanted(args) or zenoh_explicit(args), session=session,
+                              owns_session=True)
             if wanted(args):
                 from ..errors import UnavailableError
                 from ..ros2.node import Ros2Node

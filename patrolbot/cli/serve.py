@@ -24,11 +24,18 @@ EPILOG = """commands (JSON payloads; put, or get for an acknowledgement):
 Out-of-range, malformed or unknown commands are refused (never clipped), counted in state/link
 (cmd_rejected, cmd_malformed) and explained on patrolbot/<robot>/log.
 
+Send them from a shell with `patrolbot cmd ROBOT_ID ...` (it prints the service's reply).
+Once connected and serving it prints one ready line (robot, key prefix, Zenoh endpoints, log).
+
 examples:
-  patrolbot serve /dev/serial/by-id/usb-FTDI_...-port0 --zenoh-config lan --log /var/lib/patrolbot/serve.mcap
+  patrolbot serve /dev/serial/by-id/usb-FTDI_...-port0 --zenoh-config lan --log /var/lib/patrolbot/
+  patrolbot serve --config robot     (/etc/patrolbot/serve/robot.yaml; configs/serve/example.yaml)
+  patrolbot serve --config ./serve.yaml --cmd-timeout 1   (a flag wins over the file)
   patrolbot serve tcp://127.0.0.1:8101 --max-vel 500 --max-rotvel 60
   patrolbot serve sim://   (the bundled emulator, in real time)
   patrolbot serve sim:// --ros2   (also a ROS 2 node /<robot>/patrolbot: odom, /tf, cmd_vel; docs/ros2.md)
+exit codes: 0 stopped by SIGTERM or SIGINT (its normal end), 2 usage, 69 a Zenoh endpoint or the
+Foxglove port unavailable, 74 log not writable, 78 bad configuration (not retried by the unit).
 """
 
 
@@ -44,19 +51,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "(Type=notify) it reports READY=1, WATCHDOG=1 and STATUS=.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    add_robot_argument(p)
+    add_robot_argument(p, positional="optional")
+    p.add_argument("--config", metavar="NAME|FILE", default=None,
+                   help="read the service's settings from a YAML file (serve/NAME.yaml on the "
+                        "configuration search path, or a path; template: `patrolbot configs show "
+                        "serve/example`); flags given beside it win")
     p.add_argument("--log", metavar="FILE.mcap|DIR/", default=None,
                    help="record everything published (and every command received) to an MCAP file; "
-                        "a directory (or a path ending in /) gets serve-YYYYmmdd-HHMMSS.mcap per start")
-    p.add_argument("--cmd-timeout", type=float, default=0.5, metavar="S",
+                        "a folder (it must exist) gets serve-YYYYmmdd-HHMMSS.mcap per start")
+    p.add_argument("--cmd-timeout", type=float, default=None, metavar="S",
                    help="stop the robot when cmd/vel has been silent for S seconds (default 0.5; "
                         "0 turns the watchdog off)")
     p.add_argument("--max-vel", type=float, default=None, metavar="MM_S",
-                   help="refuse cmd/vel faster than this (default: the robot's TransVelMax)")
+                   help="refuse cmd/vel faster than this many mm/s (default: the robot's TransVelMax)")
     p.add_argument("--max-rotvel", type=float, default=None, metavar="DEG_S",
-                   help="refuse cmd/vel turning faster than this (default: the robot's RotVelMax)")
-    p.add_argument("--reconnect-max", type=float, default=5.0, metavar="S",
-                   help="longest wait between reconnection attempts (default 5)")
+                   help="refuse cmd/vel turning faster than this many deg/s (default: the robot's "
+                        "RotVelMax)")
+    p.add_argument("--reconnect-max", type=float, default=None, metavar="S",
+                   help="longest wait between reconnection attempts, seconds (default 5)")
     add_zenoh_arguments(p)
     from ._foxglove import add_foxglove_argument
 
@@ -64,7 +76,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from ._ros2 import add_ros2_arguments
 
     add_ros2_arguments(p, cmd_vel=True, log_format=True)
-    p.set_defaults(func=run)
+    # None = not given, so that a --config file can fill it in (the defaults: _serve_config.DEFAULTS)
+    p.set_defaults(func=run, timeout=None, link_timeout=None, pose_source=None, log_format=None)
 
 
 def _options(args: argparse.Namespace):
@@ -82,6 +95,13 @@ def _options(args: argparse.Namespace):
     positive("--max-vel", args.max_vel)
     positive("--max-rotvel", args.max_rotvel)
     positive("--reconnect-max", args.reconnect_max)
+    from ..app.preflight import RESOLUTION_DEG_S, check_limit_mm_s
+
+    check_limit_mm_s("--max-vel", args.max_vel)
+    if args.max_rotvel is not None and args.max_rotvel < RESOLUTION_DEG_S:
+        raise UsageError(f"--max-rotvel {args.max_rotvel:g} deg/s would stop every turn: --max-rotvel "
+                         f"is in deg/s; for {args.max_rotvel:g} rad/s give "
+                         f"{math.degrees(args.max_rotvel):.4g}")
     return ServiceOptions(cmd_timeout_s=args.cmd_timeout, max_vel_mm_s=args.max_vel,
                           max_rotvel_deg_s=args.max_rotvel,
                           reconnect_initial_s=min(0.5, args.reconnect_max),
@@ -89,13 +109,14 @@ def _options(args: argparse.Namespace):
 
 
 def _zenoh_opener(args: argparse.Namespace):
-    """Check the Zenoh config now (exit 78 before touching the robot); open it once connected."""
+    """Check the Zenoh config now (exit 78 before touching the robot); open it once connected.
+    -> (the opener or None, the config or None)."""
     from ..telemetry.zenoh_config import zenoh_explicit, zenoh_from_args
     from . import _ros2
 
     conf = zenoh_from_args(args)
     if conf is None:
-        return None
+        return None, None
     explicit = zenoh_explicit(args) or _ros2.wanted(args)  # --ros2 without a session is an error
     if _ros2.wanted(args):
         _ros2.enable_timestamping(conf)
@@ -111,27 +132,48 @@ def _zenoh_opener(args: argparse.Namespace):
             log.warning("%s; serving without Zenoh", exc)
             return None
 
-    return open_it
+    return open_it, conf
 
 
-def _log_path(arg: str | None) -> str | None:
-    """--log as given, or a fresh time-stamped file in a directory (a restart keeps older logs)."""
-    import os
-    import time
+def _endpoints(conf: Any, key: str) -> list[str]:
+    import json
 
-    if arg is None or not (arg.endswith(("/", os.sep)) or os.path.isdir(arg)):
-        return arg
-    return os.path.join(arg, time.strftime("serve-%Y%m%d-%H%M%S.mcap"))
+    try:
+        value = json.loads(conf.get_json(key))
+    except Exception:
+        return []
+    return [str(v) for v in value] if isinstance(value, list) else []
+
+
+def ready_line(service: Any, conf: Any, config_file: Any) -> str:
+    """The one line `serve` prints once it serves: robot, key prefix, Zenoh endpoints, log file."""
+    from ..telemetry.records import ROOT
+
+    robot = service.robot.robot if service.robot is not None else "?"
+    parts = [f"patrolbot serve: ready: {service.robot_id} on {robot}", f"keys {ROOT}/{service.robot_id}/**"]
+    if service.session is None:
+        parts.append("zenoh off (no state published, no commands)")
+    else:
+        listen, connect = _endpoints(conf, "listen/endpoints"), _endpoints(conf, "connect/endpoints")
+        parts.append(f"zenoh listen {', '.join(listen) or '-'}, connect {', '.join(connect) or '-'}")
+    parts.append(f"log {service.mcap.path} (written as .active until it ends)" if service.mcap is not None
+                 else "no log")
+    if config_file is not None:
+        parts.append(f"config {config_file}")
+    return "; ".join(parts)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..sdnotify import Notifier
     from ..service import RobotService
+    from . import _serve_config
+    from ._common import log_file
     from ._ros2 import serve_setup
 
+    config_file = _serve_config.apply(args)
     options = _options(args)
-    extensions, log_path = serve_setup(args, _log_path(args.log))
-    opener = _zenoh_opener(args)
+    extensions, log_path = serve_setup(args, log_file(args.log, "serve"))
+    opener, conf = _zenoh_opener(args)
     if args.robot_id is not None:
         from ..telemetry.records import check_robot_id
 
@@ -149,9 +191,13 @@ def run(args: argparse.Namespace) -> int:
     from ._foxglove import foxglove_from_args
 
     fox = foxglove_from_args(args)  # a taken port fails now (69), before the robot is opened
+    def announce(svc: Any) -> None:
+        print(ready_line(svc, conf, config_file), flush=True)
+
     service = RobotService(open_robot, options, zenoh_session=opener, log_path=log_path,
                            robot_id=args.robot_id, notifier=Notifier(),
-                           extra_sinks=[fox] if fox is not None else None, extensions=extensions)
+                           extra_sinks=[fox] if fox is not None else None, extensions=extensions,
+                           on_ready=announce)
 
     # First SIGINT/SIGTERM: a clean stop (the loop ends within a quarter second, then stop,
     # ENABLE 0, CLOSE, MCAP finished). A second one interrupts whatever is still waiting.

@@ -111,13 +111,15 @@ class RobotService:
                  zenoh_session: Callable[[], Any] | None = None, log_path: str | None = None,
                  robot_id: str | None = None, notifier: Notifier | None = None,
                  trajectory_runs: bool = True, extra_sinks: list[Any] | None = None,
-                 extensions: Sequence[Callable[[RobotService], Any]] = ()) -> None:
+                 extensions: Sequence[Callable[[RobotService], Any]] = (),
+                 on_ready: Callable[[RobotService], None] | None = None) -> None:
         """`open_robot()` returns a connected Robot (UnavailableError if it cannot);
         `zenoh_session()` opens the session (or returns None: no Zenoh); `trajectory_runs=False`
         refuses cmd/run; `extra_sinks` get every record too (e.g. the Foxglove live view). Each of
         `extensions` is called as `ext(service)` once the session and the bus exist (before the
         first record), may add sinks to `service.bus`, and returns None or an object whose
-        `close()` runs first at shutdown (e.g. the ROS 2 node)."""
+        `close()` runs first at shutdown (e.g. the ROS 2 node). `on_ready(service)` is called
+        once, when the service is first connected and serving (`patrolbot serve`'s ready line)."""
         self.options = options or ServiceOptions()
         self._open_robot = open_robot
         self._open_zenoh = zenoh_session
@@ -139,6 +141,7 @@ class RobotService:
         self._lock = threading.RLock()  # commands vs watchdog vs run hand-over
         self._entities: list[Any] = []
         self._extension_factories = list(extensions)
+        self._on_ready = on_ready
         self.extensions: list[Any] = []
         self._last_vel_t: float | None = None
         self._vel_moving = False
@@ -202,6 +205,8 @@ class RobotService:
             self.ready.set()
             if self.notifier is not None:
                 self.notifier.ready(self._status_text())
+            if self._on_ready is not None:
+                self._on_ready(self)
             while not self._stop.is_set():
                 self._main_step()
         finally:
