@@ -150,11 +150,15 @@ def parse_command(name: str, payload: bytes | None, limits: Limits) -> Command:
             raise _malformed("cmd/vel: give at least one of 'v' (m/s) and 'w' (rad/s)")
         v, w = _number(data, "v", name, 0.0), _number(data, "w", name, 0.0)
         if abs(v) > limits.max_vel_m_s:
+            hint = (f" (cmd/vel takes m/s: {v:g} mm/s would be {v / 1000:g})"
+                    if abs(v) >= 10 and abs(v) / 1000 <= limits.max_vel_m_s else "")
             raise CommandRejected("rejected", f"cmd/vel: v {v:g} m/s is beyond the limit "
-                                              f"{limits.max_vel_m_s:g} m/s")
+                                              f"{limits.max_vel_m_s:g} m/s{hint}")
         if abs(w) > limits.max_rotvel_rad_s:
+            hint = (f" (cmd/vel takes rad/s: {w:g} deg/s would be {math.radians(w):.4g})"
+                    if math.radians(abs(w)) <= limits.max_rotvel_rad_s else "")
             raise CommandRejected("rejected", f"cmd/vel: w {w:g} rad/s is beyond the limit "
-                                              f"{limits.max_rotvel_rad_s:g} rad/s")
+                                              f"{limits.max_rotvel_rad_s:g} rad/s{hint}")
         return Vel(v, w)
     if name == "enable":
         _keys(data, ("enable",), name)
