@@ -618,7 +618,7 @@ class Robot:
             elif isinstance(ev, cs.Connected):
                 self._on_connected(ev)
             elif isinstance(ev, cs.HandshakeFailed):
-                self._connect_error = UnavailableError(f"{self.robot}: {ev.reason}")
+                self._connect_error = UnavailableError(f"{self.robot}: {self._handshake_failure(ev)}")
                 self._close_transport()
                 if self._link.may_reconnect:
                     self._link.state = LinkState.LOST
@@ -638,6 +638,16 @@ class Robot:
                     self._flush()  # the CLOSE just queued goes out before the link is released
                     self._close_transport()
                     self._cond.notify_all()
+
+    def _handshake_failure(self, ev: cs.HandshakeFailed) -> str:
+        """The reason, told as what the bytes show: over TCP a connection that was accepted and then
+        answered nothing at all is a server serving someone else (one client at a time)."""
+        if self.address.kind == "tcp" and ev.bytes_received == 0 and ev.stale_closes == 0:
+            return ("in use by another client, most likely: the connection was accepted but not a "
+                    "single byte came back to the SYNC tries (the emulator, MobileSim and serial-to-TCP "
+                    "bridges serve one client at a time; is `patrolbot serve` or another program "
+                    "connected to it?)")
+        return ev.reason
 
     def _on_identified(self, ev: cs.Identified, now: float) -> None:
         sess = self._session

@@ -157,6 +157,35 @@ def test_silent_peer_gives_up_like_aria_with_open_to_dislodge():
     assert not [e for e in h.events if isinstance(e, cs.SendAtBauds)]  # TCP: no baud sweep
 
 
+def test_a_failed_handshake_says_what_the_bytes_showed():
+    # silence: not one byte (the robot layer words it as "in use by another client" over TCP)
+    h = Harness(cs.ClientSession(cs.SessionOptions()))
+    h.s.start(h.now)
+    h.advance(8.0, step=0.02)
+    silent = next(e for e in h.events if isinstance(e, cs.HandshakeFailed))
+    assert silent.bytes_received == 0 and "not a single byte back" in silent.reason
+    # noise that is not ARCOS: bytes came, so it is not silence
+    h = Harness(cs.ClientSession(cs.SessionOptions()))
+    h.s.start(h.now)
+    for _ in range(400):
+        h.feed(b"HTTP/1.1 400 Bad Request\r\n")
+        h.advance(0.02)
+    noisy = next(e for e in h.events if isinstance(e, cs.HandshakeFailed))
+    assert noisy.bytes_received > 0 and "not a single byte" not in noisy.reason
+
+
+def test_a_robot_streaming_another_sessions_sips_is_in_use_by_another_client():
+    """Every CLOSE is answered by more SIPs: someone else keeps the server session open."""
+    h = Harness(cs.ClientSession(cs.SessionOptions()))
+    h.s.start(h.now)
+    t0 = h.now
+    while h.s.state != "failed" and h.now - t0 < 120:
+        h.feed(SIP)
+        h.advance(0.1, step=0.02)
+    failed = next(e for e in h.events if isinstance(e, cs.HandshakeFailed))
+    assert failed.stale_closes >= 2 and "in use by another client" in failed.reason
+
+
 def test_failure_time_is_bounded():
     h = Harness(cs.ClientSession(cs.SessionOptions()))
     h.s.start(h.now)

@@ -250,7 +250,9 @@ def test_silent_tcp_peer_fails_within_bound():
         t0 = time.monotonic()
         # ARIA's 1 s reply wait shrunk to 0.3 s (the full 6.4 s schedule is in test_client_session)
         timing = cs.SessionTiming(sync_reply_timeout_s=0.3)
-        with pytest.raises(UnavailableError, match="no robot responding"):
+        # issue 11: a TCP server that accepts and then says nothing at all is, as the bytes show,
+        # most likely serving another client (the emulator keeps a second client in its backlog)
+        with pytest.raises(UnavailableError, match="in use by another client"):
             Robot(f"tcp://127.0.0.1:{lsock.getsockname()[1]}", timing=timing).connect()
         assert time.monotonic() - t0 < 3.0
     finally:

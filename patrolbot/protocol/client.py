@@ -158,7 +158,13 @@ class PacketReceived:
 
 @dataclass(frozen=True)
 class HandshakeFailed:
+    """The handshake gave up. `bytes_received` 0 means the server sent nothing at all (over TCP: a
+    connection accepted but not served, e.g. a server busy with another client); `stale_closes`
+    counts the CLOSEs sent to a server that kept sending another session's SIPs."""
+
     reason: str
+    bytes_received: int = 0
+    stale_closes: int = 0
 
 
 @dataclass(frozen=True)
@@ -405,7 +411,7 @@ class ClientSession:
 
     def _fail(self, reason: str) -> None:
         self._enter(_S.FAILED)
-        self._events.append(HandshakeFailed(reason))
+        self._events.append(HandshakeFailed(reason, self.reader.bytes_in, self.stale_closes))
 
     def _lose(self, reason: str) -> None:
         self._enter(_S.LOST)
@@ -416,9 +422,11 @@ class ClientSession:
 
     def _send_sync(self, now: float) -> None:
         if self.attempts >= MAX_SYNC_ATTEMPTS:
+            busy = ("; the robot kept sending the SIPs of a session that is not ours: it is in use "
+                    "by another client" if self.stale_closes >= 2 else "")
             self._fail(
                 f"handshake did not complete after {self.attempts} SYNC attempts "
-                f"({self.misses} unanswered, {self.stale_closes} stale-session CLOSEs)")
+                f"({self.misses} unanswered, {self.stale_closes} stale-session CLOSEs){busy}")
             return
         self.attempts += 1
         if self.sync_step == 0 and self.misses >= 4:
@@ -442,8 +450,9 @@ class ClientSession:
         self.misses += 1
         if (self.misses > 5 and self.misses >= self.attempts) or self.misses > 10:
             what = f"at {self.baud} baud " if self.opt.serial else ""
+            heard = "" if self.reader.bytes_in else ", not a single byte back"
             self._fail(
-                f"no robot responding {what}(no SYNC reply after {self.misses} tries; "
+                f"no robot responding {what}(no SYNC reply after {self.misses} tries{heard}; "
                 f"wrong baud, wrong port, or not an ARCOS robot)")
             return
         if self.opt.serial and self.misses == 2 and self.misses == self.attempts:
