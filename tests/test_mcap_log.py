@@ -109,9 +109,11 @@ def truncated_copy(tmp_path, frac=0.5):
 
 def test_unfinished_file_reads_sequentially_and_recovers(tmp_path, caplog):
     cut, n = truncated_copy(tmp_path)
-    seq = list(read_log(cut))
+    with caplog.at_level("INFO", logger="patrolbot.telemetry.mcap_log"):
+        seq = list(read_log(cut))
     assert 0.3 * n < len(seq) < 0.6 * n
-    assert any("not finished" in m for m in caplog.messages)
+    # said at INFO (issue 11: not a warning with the reader's details on every report of an .active)
+    assert [r.levelname for r in caplog.records if "not finished" in r.getMessage()] == ["INFO"]
     info = log_info(cut)
     assert not info.finished and info.messages == len(seq) and info.metadata == ["robot"]
     res = recover(cut)

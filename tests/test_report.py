@@ -141,10 +141,12 @@ def test_plots_differ_with_data(tmp_path):
         bus.publish("state/battery", rec.battery(T0_NS, 12.0), T0_NS)
     res_e = make_report(empty, tmp_path / "e")
     assert res_e["metrics"] is None and res_e["truth_metrics"] is None
+    # issue 11: only the figures that fit are written (an empty one used to be drawn anyway)
+    assert res_e["plots"] == [] and not (tmp_path / "e").exists()
+    assert set(res_e["plots_skipped"]) == {"path", "velocities", "errors", "surfaces"}
     sizes = {Path(p).name: Path(p).stat().st_size for p in res["plots"]}
-    sizes_e = {Path(p).name: Path(p).stat().st_size for p in res_e["plots"]}
-    for name in ("path.png", "errors.png"):
-        assert sizes[name] > 1.5 * sizes_e[name]
+    assert set(sizes) == {"path.png", "velocities.png", "errors.png", "surfaces.png"}
+    assert all(n > 20_000 for n in sizes.values()), sizes
 
 
 def test_separately_stamped_records_still_pair(tmp_path):
@@ -178,7 +180,9 @@ def test_unfinished_active_file(tmp_path):
     out = recover(active)
     res2 = make_report(out.output, plots=False)
     assert res2["metrics"] == res["metrics"] and res2["cycles"] == res["cycles"]
-    assert res2["finished"] is True
+    # issue 11: a recovered file is finished as a file, but the run in it is not (was: "completed")
+    assert res2["finished"] is False and res2["aborted"] is True and res2["recovered"] is True
+    assert "recovered from an unfinished file (crash.mcap.active" in res2["reason"]
 
 
 @pytest.mark.slow

@@ -192,16 +192,52 @@ PLOTS = (("path", plot_path), ("velocities", plot_velocities), ("errors", plot_e
          ("surfaces", plot_surfaces))
 
 
+def _controller(run: RunLog) -> str | None:
+    meta = run.metadata.get("controller")
+    name = meta.get("name") if isinstance(meta, dict) else None
+    if name is None and isinstance(run.result, dict):
+        name = run.result.get("controller")
+    return name if isinstance(name, str) else None
+
+
+def plan_plots(run: RunLog) -> tuple[list[str], dict[str, str]]:
+    """Which figures fit this log: (names to draw, {name: why it is left out}). A figure with
+    nothing to show is not written (a serve log without a run has no tracking errors; Kanayama has
+    no sliding surfaces)."""
+    has = {k for k in ("control/reference", "control/command", "control/error", "control/surfaces",
+                       "state/odom", "sim/truth") if run.get(k) is not None}
+    skip: dict[str, str] = {}
+    if not has & {"control/reference", "state/odom", "sim/truth"}:
+        skip["path"] = "no pose and no reference in this log"
+    if not has & {"control/reference", "control/command", "state/odom"}:
+        skip["velocities"] = "no velocities in this log"
+    if "control/error" not in has and not {"sim/truth", "control/reference"} <= has:
+        skip["errors"] = "no tracking run in this log (no control/error records)"
+    controller = _controller(run)
+    surf = run.get("control/surfaces")
+    if controller == "kanayama":
+        skip["surfaces"] = "the kanayama controller has no sliding surfaces"
+    elif surf is None:
+        skip["surfaces"] = "no sliding surfaces in this log (no tracking run)"
+    elif not any(np.nanmax(np.abs(surf[k]), initial=0.0) > 0 for k in ("s1", "s2")):
+        skip["surfaces"] = "the sliding surfaces are zero throughout"
+    return [name for name, _ in PLOTS if name not in skip], skip
+
+
 def write_plots(run: RunLog, out_dir: str | Path) -> list[Path]:
-    """Write every figure as `<out_dir>/<name>.png`; returns the files in order."""
+    """Write the figures that fit the log (`plan_plots`) as `<out_dir>/<name>.png`; the files in
+    order. Nothing to draw: no folder is made."""
     _pyplot()  # MissingDependency before anything is written
+    names, _ = plan_plots(run)
+    if not names:
+        return []
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise IOFailure(f"{out}: cannot create the output folder ({exc.strerror})") from None
-    return [fn(run, out / f"{name}.png") for name, fn in PLOTS]
+    return [fn(run, out / f"{name}.png") for name, fn in PLOTS if name in names]
 
 
-__all__ = ["INSTALL_HINT", "PLOTS", "have_matplotlib", "plot_errors", "plot_path", "plot_surfaces",
-           "plot_velocities", "time_axis", "write_plots"]
+__all__ = ["INSTALL_HINT", "PLOTS", "have_matplotlib", "plan_plots", "plot_errors", "plot_path",
+           "plot_surfaces", "plot_velocities", "time_axis", "write_plots"]

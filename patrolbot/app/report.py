@@ -20,10 +20,11 @@ from controller.trajectory import RefSample
 from ..telemetry.mcap_log import ACTIVE_SUFFIX
 from ..telemetry.records import ROOT
 from ..telemetry.runlog import RunLog, Series, load_run, pair_index
-from .plots import write_plots
+from .plots import plan_plots, write_plots
 
 # recomputed from the records (or the report's own), never copied from the run's logged result
-RECOMPUTED = ("metrics", "truth_metrics", "extended", "cross_check", "plots", "log", "finished")
+RECOMPUTED = ("metrics", "truth_metrics", "extended", "cross_check", "plots", "log", "finished",
+              "recovered", "contents", "plots_skipped")
 
 
 # ---- metrics ---------------------------------------------------------------------------------
@@ -113,10 +114,21 @@ def build_result(run: RunLog) -> dict[str, Any]:
     """The report object in the shape of `patrolbot run --json` (+ log, finished, cross_check)."""
     metrics, truth, extended = run_metrics(run)
     logged = run.result
+    recovered = run.recovered
+    # a recovered file is finished as a file, but the run it holds was cut off
+    finished = bool(logged) or (run.finished and recovered is None)
+    reason = None
+    if not logged:
+        if recovered is not None:
+            reason = (f"the run did not finish: this log was recovered from an unfinished file "
+                      f"({recovered.get('source')}: the run was killed or crashed), so the run's "
+                      "result was never written")
+        elif not run.finished:
+            reason = "log not finished (run interrupted or crashed)"
     out: dict[str, Any] = {
         "metrics": metrics, "truth_metrics": truth,
-        "aborted": bool(logged.get("aborted")) if logged else not run.finished,
-        "reason": None if run.finished or logged else "log not finished (run interrupted or crashed)",
+        "aborted": bool(logged.get("aborted")) if logged else reason is not None,
+        "reason": reason,
         "robot": run.robot, "robot_id": run.robot,
     }
     ref = run.get("control/reference")
@@ -132,9 +144,46 @@ def build_result(run: RunLog) -> dict[str, Any]:
         out.update({k: v for k, v in logged.items() if k not in RECOMPUTED})
     out["extended"] = extended
     out["log"] = run.path
-    out["finished"] = run.finished
+    out["finished"] = finished
+    out["recovered"] = recovered is not None
+    out["contents"] = contents(run)
     out["cross_check"] = cross_check(out, logged)
     return out
+
+
+def log_kind(run: RunLog) -> str:
+    """"run" (a `patrolbot run`/demo log), "serve" (a service's log) or "unknown"."""
+    if "run" in run.metadata or "trajectory" in run.metadata:
+        return "run"
+    if "service" in run.metadata:
+        return "serve"
+    return "unknown"
+
+
+def contents(run: RunLog) -> dict[str, Any]:
+    """What the log holds, for people: its kind, records, control cycles, commands, runs."""
+    c = run.counts
+    sips = c.get("state/sip", 0) or c.get("state/odom", 0)
+    return {
+        "kind": log_kind(run), "messages": run.messages, "robot": run.robot, "robots": run.robots,
+        "state_records": sips, "control_cycles": c.get("control/error", 0),
+        "commands": sum(n for k, n in c.items() if k.startswith("cmd/")),
+        "trajectory_runs": c.get("control/summary", 0), "has_truth": "sim/truth" in c,
+    }
+
+
+def describe_contents(result: dict[str, Any]) -> str:
+    """One line: `serve log of emu0001: 412 SIPs, 0 control cycles, 3 commands received, ...`."""
+    c = result.get("contents") or {}
+    kind = {"run": "run log", "serve": "serve log"}.get(c.get("kind"), "log")
+    parts = [f"{c.get('state_records', 0)} SIPs", f"{c.get('control_cycles', 0)} control cycles"]
+    if c.get("kind") == "serve" or c.get("commands"):
+        parts.append(f"{c.get('commands', 0)} commands received")
+        parts.append(f"{c.get('trajectory_runs', 0)} trajectory runs")
+    if c.get("has_truth"):
+        parts.append("ground truth")
+    head = "recovered " if result.get("recovered") else ""
+    return f"{head}{kind} of {c.get('robot')}: {c.get('messages', 0)} records ({', '.join(parts)})"
 
 
 def cross_check(result: dict[str, Any], logged: dict[str, Any] | None) -> dict[str, Any] | None:
@@ -177,6 +226,7 @@ def make_report(path: str | os.PathLike[str], out_dir: str | os.PathLike[str] | 
         out = Path(out_dir) if out_dir is not None else default_out_dir(path)
         written = [str(f) for f in write_plots(run, out)]
     result["plots"] = written
+    result["plots_skipped"] = plan_plots(run)[1] if plots else {}
     return result
 
 
@@ -190,8 +240,13 @@ TABLE_ROWS = (
 def format_table(result: dict[str, Any]) -> str:
     """A Table II-style text table: estimated, truth (if any) and the paper's bar."""
     est, tru = result.get("metrics") or {}, result.get("truth_metrics")
+    if not result.get("metrics") and not tru:  # nothing to tabulate: say what the log holds instead
+        lines = [describe_contents(result), "no trajectory run in this log: no Table II metrics"]
+        if result.get("reason"):
+            lines.append(f"run {'ABORTED' if result.get('aborted') else 'note'} ({result['reason']})")
+        return "\n".join(lines)
     head = f"{'':<13}{'estimated':>12}" + (f"{'truth':>12}" if tru else "") + f"{'paper bar':>12}"
-    lines = [head]
+    lines = [describe_contents(result), head]
 
     def cell(v: Any) -> str:
         return f"{'-':>12}" if v is None else f"{v:>12.4f}"
@@ -214,5 +269,5 @@ def format_table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["RunLog", "Series", "build_result", "default_out_dir", "format_table", "load_run",
-           "make_report", "pair_index", "run_metrics"]
+__all__ = ["RunLog", "Series", "build_result", "contents", "default_out_dir", "describe_contents",
+           "format_table", "load_run", "log_kind", "make_report", "pair_index", "run_metrics"]

@@ -12,8 +12,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "report", help="metrics and plots (paper Figs. 7-9, sliding surfaces) from a run log",
         description="Recompute a run's Table II metrics from its MCAP log (the numbers the run "
-                    "printed) and write PNG plots: path, velocities, tracking errors, sliding "
-                    "surfaces. Unfinished (.active) and recovered logs work too.",
+                    "printed) and write the PNG plots that fit the log: path, velocities, tracking "
+                    "errors, sliding surfaces (not for Kanayama; a serve log without a trajectory run "
+                    "gets its path and velocities only). Says what the log holds. Unfinished "
+                    "(.active) and recovered logs work too and are reported as runs that did not "
+                    "finish.",
         epilog="examples:\n  patrolbot report run.mcap\n  patrolbot report run.mcap --out figs --json",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("file", help="MCAP log of a run (x.mcap, x.mcap.active, x.recovered.mcap)")
@@ -36,6 +39,8 @@ def run(args: argparse.Namespace) -> int:
     result = make_report(args.file, args.out, robot=args.robot, plots=not args.no_plots)
     for f in result["plots"]:
         print(f"wrote {f}")
+    for name, why in (result.get("plots_skipped") or {}).items():
+        print(f"not drawn: {name}.png ({why})")
     if args.json:
         print(json.dumps(result, separators=(",", ":")))
     else:

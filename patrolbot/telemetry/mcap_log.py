@@ -204,7 +204,9 @@ def iter_log(path: str | os.PathLike[str]) -> Iterator[LogMessage]:
         except (McapError, ValueError, EOFError) as exc:
             if _is_not_mcap(f):
                 raise IOFailure(f"{path}: not an MCAP file") from None
-            log.warning("%s: file was not finished (%s); reading sequentially", path, exc)
+            # an unfinished (.active or killed) file is read in file order up to where it was cut;
+            # the report and `log info` say it is unfinished: no warning with the reader's details
+            log.info("%s: not finished (%s); read in file order", path, exc)
             yield from _iter_sequential(f)
             return
         try:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 from dataclasses import dataclass, field
@@ -157,6 +158,11 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str] | None = No
             w = Writer(fout, chunk_size=CHUNK_LIMIT - 4096, compression=CompressionType.ZSTD)
             w.start(profile=_profile(src), library=f"{LIBRARY} (recovered)")
             _salvage(src, w, result)
+            # says what this file is: `patrolbot report` reports a run that did not finish
+            w.add_metadata("recovered", {
+                "source": src.name, "messages_kept": str(result.messages_kept),
+                "bytes_lost": str(result.bytes_lost), "data_lost": json.dumps(result.data_lost),
+                "source_finished": json.dumps(result.finished)})
             w.finish()
         os.replace(tmp, out)
     except BaseException:

@@ -23,6 +23,7 @@ log = logging.getLogger(__name__)
 
 # MCAP metadata record names a run may use for its final result (the `run --json` object)
 RESULT_METADATA = ("result", "run_result", "summary")
+RECOVERED_METADATA = "recovered"  # written by `patrolbot log recover` into the file it makes
 
 # stream -> {column: path into the payload}
 COLUMNS: dict[str, dict[str, tuple[str, ...]]] = {
@@ -63,6 +64,13 @@ class RunLog:
     metadata: dict[str, dict[str, Any]] = field(default_factory=dict)
     robots: list[str] = field(default_factory=list)
     messages: int = 0
+    counts: dict[str, int] = field(default_factory=dict)  # records per stream of this robot
+
+    @property
+    def recovered(self) -> dict[str, Any] | None:
+        """What `patrolbot log recover` wrote about the salvage, if this log is a recovered one."""
+        meta = self.metadata.get(RECOVERED_METADATA)
+        return meta if isinstance(meta, dict) else None
 
     def get(self, stream: str) -> Series | None:
         s = self.series.get(stream)
@@ -135,6 +143,7 @@ def load_run(path: str | os.PathLike[str], robot: str | None = None, prefix: str
     if not p.is_file():
         raise IOFailure(f"{p}: no such log file")
     raw: dict[str, dict[str, list[tuple[int, dict[str, Any]]]]] = {}  # robot -> stream -> rows
+    counts: dict[str, dict[str, int]] = {}  # robot -> stream -> records
     messages = 0
     try:
         for m in iter_log(p):
@@ -143,6 +152,8 @@ def load_run(path: str | os.PathLike[str], robot: str | None = None, prefix: str
                 continue
             messages += 1
             stream = parts[2]
+            per = counts.setdefault(parts[1], {})
+            per[stream] = per.get(stream, 0) + 1
             if stream not in COLUMNS:
                 continue
             try:
@@ -154,6 +165,8 @@ def load_run(path: str | os.PathLike[str], robot: str | None = None, prefix: str
         raise
     except Exception as exc:  # mcap raises many types on garbage
         raise IOFailure(f"{p}: cannot read MCAP ({exc})") from None
+    for r in counts:
+        raw.setdefault(r, {})  # a robot with records, if none of the columns' streams
     robots = sorted(raw)
     if robot is None:
         with_ctrl = [r for r in robots if "control/error" in raw[r]]
@@ -170,7 +183,7 @@ def load_run(path: str | os.PathLike[str], robot: str | None = None, prefix: str
                                          for c, path_ in cols.items()})
     metadata = {name: _decode_meta(vals) for name, vals in _iter_metadata(p)}
     finished = is_finished(p) and not p.name.endswith(ACTIVE_SUFFIX)
-    return RunLog(str(p), robot, finished, series, metadata, robots, messages)
+    return RunLog(str(p), robot, finished, series, metadata, robots, messages, dict(counts.get(robot, {})))
 
 
 def pair_index(stamps: np.ndarray, ref_stamps: np.ndarray) -> np.ndarray:
@@ -187,4 +200,4 @@ def pair_index(stamps: np.ndarray, ref_stamps: np.ndarray) -> np.ndarray:
     return idx
 
 
-__all__ = ["COLUMNS", "RESULT_METADATA", "RunLog", "Series", "load_run", "pair_index"]
+__all__ = ["COLUMNS", "RECOVERED_METADATA", "RESULT_METADATA", "RunLog", "Series", "load_run", "pair_index"]
