@@ -77,13 +77,20 @@ def test_cli_replay_prefix_rate_and_timing(tmp_path, zenoh_pair, capsys):
     assert "replay/emu0001/alive/replay" in alive
     # log-time spacing is kept: the last message arrives ~1 s after the first
     # (checked via the wall time above); at rate 0 the same log goes out at once
-    renamed = Collector(viewer, "patrolbot/pb9/**")
+    # issue 11: without --prefix a replay is still apart from live robots (replay/, was patrolbot/);
+    # --prefix patrolbot replays it as if live
+    renamed = Collector(viewer, "replay/pb9/**")
+    live = Collector(viewer, "patrolbot/**")
     t0 = time.monotonic()
     assert main(["replay", str(tmp_path / "run.mcap"), "--rate", "0", "--robot-id", "pb9",
                  "--zenoh-connect", ep]) == 0
     assert time.monotonic() - t0 < 0.9 * wall
     assert wait_until(lambda: len(renamed) == 200, 5.0), len(renamed)
-    assert renamed.keys()[0] == "patrolbot/pb9/state/pose" and len(got) == 200
+    assert renamed.keys()[0] == "replay/pb9/state/pose" and len(got) == 400 and len(live) == 0
+    assert main(["replay", str(tmp_path / "run.mcap"), "--rate", "0", "--prefix", "patrolbot",
+                 "--zenoh-connect", ep]) == 0
+    assert wait_until(lambda: len(live) == 200, 5.0), len(live)
+    assert live.keys()[0] == "patrolbot/emu0001/state/pose"
 
 
 def test_replay_timing_scales_with_rate(tmp_path):

@@ -109,7 +109,8 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
                         break
         finally:
             session.close()
-    return {"max_robots_no_miss": best, "duration_s": dur, "cores": os.cpu_count(), "per_n": rows}
+    return {"max_robots_no_miss": best, "duration_s": dur, "cores": os.cpu_count(), "per_n": rows,
+            "sizes_tried": plan, "quick": quick}
 
 
 def table(res: dict[str, Any]) -> str:
@@ -120,5 +121,12 @@ def table(res: dict[str, Any]) -> str:
              r["period_p99_dev_ms_worst"], r["sip_to_command_p99_ms_worst"], r["controller_cpu_share"],
              r["emulator_cpu_share"],
              r["hub_received"]] for r in res["per_n"]]
-    return (md_table(hdr, rows, "{:.3f}") + f"\n\nmax_robots_no_miss = {res['max_robots_no_miss']} "
+    head = md_table(hdr, rows, "{:.3f}")
+    if res.get("quick"):
+        tried = ", ".join(str(n) for n in res.get("sizes_tried") or [r["robots"] for r in res["per_n"]])
+        return (head + f"\n\n--quick: only N = {tried}, {res['duration_s']:g} s each -- a check that the "
+                f"fleet benchmark runs, not a measure of the limit: max_robots_no_miss = "
+                f"{res['max_robots_no_miss']} of those (the full run tries N up to 64, "
+                f"{DEFAULT_S:g} s each; target >= 20)")
+    return (head + f"\n\nmax_robots_no_miss = {res['max_robots_no_miss']} "
             f"({res['duration_s']:g} s real time per N, {res['cores']} cores; target >= 20)")

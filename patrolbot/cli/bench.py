@@ -19,7 +19,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "bench", help="benchmarks: loop timing, lockstep speed, cycle cost, codec, tracking suite, fleet",
         description="Run one benchmark (or all) on this machine and print its table (markdown) with "
                     "the machine it ran on. Figures are measured side by side in one run; nothing "
-                    "passes or fails. See docs/benchmarks.md.",
+                    "passes or fails. On a terminal a line on stderr shows which benchmark runs and "
+                    "for how long (`bench all` takes about 9 minutes). See docs/benchmarks.md.",
         epilog="benchmarks:\n"
                "  codec     SIP decode / command encode / framing throughput\n"
                "  cycle     CPU time per control cycle of the controller process (real time)\n"
@@ -33,7 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("name", choices=[*NAMES, "all"], metavar="NAME", help=f"{' | '.join(NAMES)} | all")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
-    p.add_argument("--quick", action="store_true", help="short runs (seconds each; the smoke test uses it)")
+    p.add_argument("--quick", action="store_true",
+                   help="short runs (seconds each; the smoke test uses it): a check that each benchmark "
+                        "runs, not its figures")
     p.add_argument("--duration", type=float, metavar="S",
                    help="real-time seconds per run for loop (default 120), cycle (30), fleet (20 per N)")
     p.add_argument("--sizes", metavar="N,N,...", help="fleet sizes to try (default 1,5,10,20,30,40,50,64)")
@@ -66,6 +69,7 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     from ..bench import NAMES
     from ..bench.machine import load_average, machine, machine_line
+    from ._progress import ProgressLine, Ticker, elapsed
 
     opts = _options(args)
     names = list(NAMES) if args.name == "all" else [args.name]
@@ -73,10 +77,18 @@ def run(args: argparse.Namespace) -> int:
     m = machine()
     if not args.json:
         print(machine_line(m), flush=True)
-    for name in names:
+    line = ProgressLine(enabled=not args.json)  # stderr, on a terminal only
+    t_all = time.monotonic()
+    for i, name in enumerate(names, 1):
         mod = importlib.import_module(f"patrolbot.bench.{name}")
         t0 = time.monotonic()
-        res = mod.run(quick=args.quick, **opts)
+        what = f"bench {name}" + (f" ({i}/{len(names)}, all: " if len(names) > 1 else " (")
+
+        def text(what: str = what, t0: float = t0) -> str:
+            return f"{what}{elapsed(t_all)}): running for {elapsed(t0)}{' (--quick)' if args.quick else ''}"
+
+        with Ticker(line, text):
+            res = mod.run(quick=args.quick, **opts)
         res["bench_wall_s"] = round(time.monotonic() - t0, 2)
         results[name] = res
         if not args.json:

@@ -8,22 +8,31 @@ from typing import Any
 
 from ..errors import UsageError
 
+REPLAY_PREFIX = "replay"  # a replay is told apart from live robots (patrolbot/...) by default
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     from ..telemetry.zenoh_config import add_zenoh_arguments
 
     p = subparsers.add_parser(
         "replay", help="republish an MCAP log on Zenoh",
-        description="Republish the messages of an MCAP log on Zenoh under their topics, with the "
-                    "original timing. Command topics (cmd/**, srv/**) are never republished.",
-        epilog="examples:\n  patrolbot replay run.mcap --prefix replay\n"
-               "  patrolbot replay run.mcap --rate 0 --zenoh-connect tcp/127.0.0.1:7447",
+        description="Republish the messages of an MCAP log on Zenoh with the original timing, under "
+                    "the key root 'replay' (replay/<robot>/...) so that a replay never mixes with "
+                    "live robots: watch it with `patrolbot dashboard --prefix replay`; --prefix "
+                    "patrolbot replays it as if live. Command topics (cmd/**, srv/**) are never "
+                    "republished. On a terminal a progress line shows how far it is.",
+        epilog="examples:\n  patrolbot replay run.mcap                 # -> replay/emu0001/...\n"
+               "  patrolbot dashboard --prefix replay       # ... in another terminal\n"
+               "  patrolbot replay run.mcap --rate 0 --zenoh-connect tcp/127.0.0.1:7447\n"
+               "  patrolbot replay run.mcap --prefix patrolbot --robot-id pb9   # as a live robot pb9",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("file", metavar="FILE", help="an MCAP log written by run, serve or demo (JSON records)")
-    p.add_argument("--rate", type=float, default=1.0,
-                   help="speed factor (default 1; 0 = as fast as possible)")
+    p.add_argument("--rate", type=float, default=1.0, metavar="X",
+                   help="speed factor, X times the log's own pace (default 1; 0 = as fast as possible)")
     p.add_argument("--loop", action="store_true", help="start again at the end (until Ctrl-C)")
-    p.add_argument("--prefix", help="replace the key root 'patrolbot', e.g. replay -> replay/<robot>/...")
+    p.add_argument("--prefix", default=REPLAY_PREFIX,
+                   help=f"the key root to publish under on Zenoh (default {REPLAY_PREFIX}: "
+                        f"{REPLAY_PREFIX}/<robot>/..., apart from live robots; patrolbot = as if live)")
     p.add_argument("--robot-id", help="replace the robot id in every key")
     add_zenoh_arguments(p)
     from ._foxglove import add_foxglove_argument
@@ -63,14 +72,33 @@ def run(args: argparse.Namespace) -> int:
         sink = None if conf is None else ZenohSink(conf, robot, "replay", required=True, block=True,
                                                    root=args.prefix or ROOT)
         node = None if sink is None else _ros2.replay_node(args, sink.session, robot, args.file)
-        outputs = [s.write for s in (sink, node, fox) if s is not None]
+        outputs = [s.write for s in (sink, node) if s is not None]
+        live_view = fox.write if fox is not None else None
+        from dataclasses import replace
+
+        from ..telemetry.replay import retopic
 
         def publish(record: Any) -> None:
             for write in outputs:
                 write(record)
+            if live_view is not None:  # its own server: the log's own key root, as the layout expects
+                live_view(replace(record, topic=retopic(record.topic, ROOT)))
 
-        stats = replay_log(args.file, publish, rate=args.rate,
-                           loop=args.loop, prefix=args.prefix, robot_id=args.robot_id, progress=sys.stderr)
+        from ._progress import ProgressLine, bar
+
+        line = ProgressLine()
+
+        def progress(done: int, total: int, loop: int, log_s: float, span_s: float) -> None:
+            frac = done / total if total else 0.0
+            line.update(f"{bar(frac)} {frac * 100:5.1f}%  {done}/{total} msgs  log time {log_s:.1f}/"
+                        f"{span_s:.1f} s" + (f"  (loop {loop + 1})" if loop else "") +
+                        f"  -> {args.prefix or ROOT}/{args.robot_id or robot}/...")
+
+        try:
+            stats = replay_log(args.file, publish, rate=args.rate, loop=args.loop, prefix=args.prefix,
+                               robot_id=args.robot_id, on_progress=progress if line.active else None)
+        finally:
+            line.clear()
         if sink:
             sink.flush(5.0)
         if node is not None:
@@ -82,5 +110,5 @@ def run(args: argparse.Namespace) -> int:
             sink.close()
         if fox is not None:
             fox.close()
-    print(summary_line(stats), file=sys.stderr)
+    print(summary_line(stats) + f" under {args.prefix or ROOT}/", file=sys.stderr)
     return 0

@@ -66,7 +66,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="turn-rate change per key press, deg/s (default 10)")
     p.add_argument("--deadman", type=float, default=0.5, metavar="S",
                    help="stop when no key came for S seconds (default 0.5; at most 2)")
-    p.add_argument("--baud", type=int, default=None, help="serial baud rate to start at")
+    p.add_argument("--baud", type=int, default=None, metavar="BAUD",
+                   help="serial baud rate to start at, bit/s")
     p.add_argument("--timeout", type=float, default=10.0, metavar="S",
                    help="give up connecting after S seconds (default 10)")
     p.add_argument("--robot-id", default=None, help="robot id (direct links; default from the robot)")
@@ -85,6 +86,10 @@ def _check(args: argparse.Namespace) -> None:
         if not (math.isfinite(value) and value > 0) or (top is not None and value > top):
             limit = f" and at most {top:g}" if top is not None else ""
             raise UsageError(f"{name} must be a positive number{limit}, got {value:g}")
+    from ..app.preflight import check_limit_mm_s
+
+    check_limit_mm_s("--max-vel", args.max_vel)  # 0.4 typed in m/s would stop every motion
+    check_limit_mm_s("--vel-step", args.vel_step)
 
 
 def _open_link(args: argparse.Namespace) -> tuple[Any, Any]:

@@ -47,6 +47,7 @@ START_HINT = (
     "                                             sim/truth, and only with a --zenoh-* flag)",
     "    patrolbot run sim:// --trajectory fig5 --realtime      a tracking run, live",
     "  on another machine: --zenoh-connect tcp/HOST:7447 here, or --zenoh-config lan on both.",
+    "  a `patrolbot replay` publishes under replay/: watch it with --prefix replay.",
 )
 FLAG_MOTORS, FLAG_ESTOP = 0x0001, 0x0020  # SIP FLAGS bits (patrolbot.protocol.packets.StandardSip)
 

@@ -76,10 +76,13 @@ class _Progress:
 def replay_log(path: str | os.PathLike[str], publish: Callable[[Record], None], *, rate: float = 1.0,
                loop: bool = False, max_loops: int | None = None, prefix: str | None = None,
                robot_id: str | None = None, progress: TextIO | None = None,
-               stop: threading.Event | None = None) -> ReplayStats:
+               stop: threading.Event | None = None,
+               on_progress: Callable[[int, int, int, float, float], None] | None = None) -> ReplayStats:
     """Publish every non-command message of `path` with its original spacing divided by `rate`.
 
     `rate=0` publishes as fast as possible. `cmd/**` and `srv/**` topics are skipped and counted.
+    `progress` (a TTY stream) gets a bar; `on_progress(done, total, loop, log_s, span_s)` is called
+    after each message instead, for a caller that draws its own line.
     """
     if rate < 0:
         raise UsageError(f"--rate {rate}: must be >= 0 (0 = as fast as possible)")
@@ -120,6 +123,9 @@ def replay_log(path: str | os.PathLike[str], publish: Callable[[Record], None], 
                            m.publish_time_ns))
             stats.published += 1
             bar.update(done, stats.loops)
+            if on_progress is not None:
+                on_progress(done - stats.loops * info.messages, info.messages, stats.loops,
+                            (m.log_time_ns - first_log) / 1e9, info.duration_s)
         stats.loops += 1
         if not loop or (stop is not None and stop.is_set()):
             break
