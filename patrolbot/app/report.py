@@ -175,7 +175,7 @@ def contents(run: RunLog) -> dict[str, Any]:
 def describe_contents(result: dict[str, Any]) -> str:
     """One line: `serve log of emu0001: 412 SIPs, 0 control cycles, 3 commands received, ...`."""
     c = result.get("contents") or {}
-    kind = {"run": "run log", "serve": "serve log"}.get(c.get("kind"), "log")
+    kind = {"run": "run log", "serve": "serve log"}.get(str(c.get("kind")), "log")
     parts = [f"{c.get('state_records', 0)} SIPs", f"{c.get('control_cycles', 0)} control cycles"]
     if c.get("kind") == "serve" or c.get("commands"):
         parts.append(f"{c.get('commands', 0)} commands received")
