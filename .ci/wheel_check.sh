@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # CI job "the installed copy is the product": build a wheel, install it (not editable, no extras)
 # into a fresh venv, and from a folder outside the checkout run `patrolbot demo`, `patrolbot info
-# sim://` and `patrolbot serve sim://` until it is ready on Zenoh (.ci/serve_ready.py). Every
-# Zenoh endpoint is an explicit free loopback port (never the default 7447), multicast off.
+# sim://` and `patrolbot serve sim://` until it is ready on Zenoh (.ci/serve_ready.py); then follow
+# docs/robot-pc.md step by step with that wheel (.ci/robot_pc_check.py: every command block of the
+# page, in a sandbox root, the robot emulated on a pty, the systemd unit run as systemd runs it).
+# Every Zenoh endpoint is an explicit free loopback port (never the default 7447), multicast off.
 #
 #   bash .ci/wheel_check.sh            # from anywhere; exits non-zero on the first failure
 set -euo pipefail
@@ -34,6 +36,7 @@ wheel=$(ls "$work"/dist/patrolbot-*.whl)
 import sys, zipfile
 names = zipfile.ZipFile(sys.argv[1]).namelist()
 need = ["patrolbot/py.typed", "patrolbot/_configs/robots/patrolbot.yaml", "patrolbot/_configs/zenoh/default.yaml",
+        "patrolbot/_configs/serve/example.yaml",
         "patrolbot/_configs/zenoh/secured.json5", "patrolbot/_configs/zenoh/users.txt",
         "patrolbot/_configs/systemd/patrolbot.service", "patrolbot/_configs/trajectories/fig5.yaml",
         "patrolbot/_configs/sim/nominal.yaml", "patrolbot/_configs/controllers/smc.yaml",
@@ -64,5 +67,10 @@ ls patrolbot-demo-*/case-a.mcap >/dev/null
 
 step "patrolbot serve sim:// (ready on Zenoh, SIGTERM, exit 0)"
 python "$repo/.ci/serve_ready.py"
+
+step "docs/robot-pc.md, step by step, on this wheel"
+python3 "$repo/.ci/robot_pc_check.py" --wheel "$wheel" --emulator "$work/venv/bin/patrolbot" \
+    --work "$work/robot-pc" >"$work/robot-pc.log" 2>&1 || { cat "$work/robot-pc.log"; exit 1; }
+tail -1 "$work/robot-pc.log"
 
 step "ok"
