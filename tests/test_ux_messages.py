@@ -189,3 +189,13 @@ def test_dashboard_beside_a_lone_sim_says_what_it_reached_and_what_to_start():
     assert "zenoh: connected to 1 peer" in p.stdout or "zenoh: connected to 1 router" in p.stdout, p.stdout
     assert "only the emulator's sim/truth: start `patrolbot serve tcp://127.0.0.1:8101`" in p.stdout
     assert sim.returncode == 0  # like serve, the emulator's normal end (the README says so)
+
+
+def test_a_profile_copied_under_the_wrong_extension_is_named(tmp_path):
+    # issue: robot-pc.md step 3 copied lan.yaml to zenoh.json5, "YAML works too" -- it did not (78)
+    from patrolbot.paths import bundled_dir
+
+    (tmp_path / "zenoh").mkdir()
+    (tmp_path / "zenoh" / "robot.yaml").write_text((bundled_dir() / "zenoh" / "secured.json5").read_text())
+    one_line(cli("--configs", str(tmp_path), "serve", "sim://", "--zenoh-config", "robot"), 78,
+             "robot.yaml: this is JSON5, not YAML", "name it robot.json5")

@@ -56,7 +56,18 @@ def _load(path: str | os.PathLike[str]) -> zenoh.Config:
     try:
         return zenoh.Config.from_file(str(p))
     except zenoh.ZError as exc:
+        if p.suffix in (".yaml", ".yml") and _looks_like_json5(p):
+            raise ConfigError(f"{p}: this is JSON5, not YAML (the file's extension says its format): "
+                              f"name it {p.stem}.json5") from None
         raise ConfigError(f"{p}: invalid zenoh config: {zenoh_message(exc)}") from None
+
+
+def _looks_like_json5(p: Path) -> bool:
+    try:
+        text = p.read_text(encoding="utf-8", errors="replace").lstrip()
+    except OSError:
+        return False
+    return text.startswith(("//", "/*", "{"))
 
 
 def _insert(conf: zenoh.Config, key: str, value: Any, where: str) -> None:
