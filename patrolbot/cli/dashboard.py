@@ -19,7 +19,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "timing and the trajectory run with its progress, redrawn at --rate and fitted "
                     "to the terminal (resizes are followed). The header says whether a Zenoh peer "
                     "was reached and, with no robot seen, what to start. Works on a live run or "
-                    "serve and on a replay (use --prefix for a replay with --prefix). Keys: q quits, "
+                    "serve and on a replay (a replay publishes under replay/ unless its --prefix says "
+                    "otherwise: watch it with --prefix replay). Keys: q quits, "
                     "space pauses; Ctrl-C quits too.",
         epilog="examples:\n  patrolbot dashboard\n"
                "  patrolbot dashboard --zenoh-mode client --zenoh-connect tcp/192.168.1.10:7447\n"
@@ -27,7 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--robot", default="all", metavar="ID|all", help="one robot id, or all (default)")
     p.add_argument("--rate", type=float, default=5.0, metavar="HZ", help="redraws per second (default 5)")
-    p.add_argument("--prefix", default=None, help="key root to watch (default patrolbot; a replay "
+    p.add_argument("--prefix", default=None, help="key root to watch (default patrolbot; `patrolbot "
+                   "replay` publishes under replay by default; a replay "
                    "with --prefix P publishes under P)")
     p.add_argument("--plain", action="store_true",
                    help="print frames one after another, no ANSI (default when stdout is not a terminal)")

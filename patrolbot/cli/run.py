@@ -161,16 +161,17 @@ def run(args: argparse.Namespace) -> int:
     plan = preflight.summary(ref, ie, args.settle)
     say = (lambda *a: print(*a, file=sys.stderr, flush=True)) if args.json else \
         (lambda *a: print(*a, flush=True))
-    say(preflight.format_summary(plan))
-    if args.dry_run:
-        return _dry_run(args, ref, plan, say)
-    if not sim and not args.yes:
-        _confirm(args)
     from ._foxglove import foxglove_from_args
 
-    fox = foxglove_from_args(args)  # a taken port fails now (69), before the robot is opened
+    # a taken port fails now (69), before anything is printed or the robot is opened
+    fox = None if args.dry_run else foxglove_from_args(args)
     progress = ProgressLine(enabled=not args.json)
     try:
+        say(preflight.format_summary(plan))
+        if args.dry_run:
+            return _dry_run(args, ref, plan, say)
+        if not sim and not args.yes:
+            _confirm(args)
         result = _run(args, ie, fox, tracking_progress(progress, ref.duration + args.settle))
     finally:
         progress.clear()
