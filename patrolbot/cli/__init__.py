@@ -38,14 +38,16 @@ SUBCOMMANDS = [
 ]
 
 EPILOG = """exit codes:
-  0   success
-  1   unexpected error, or a run that aborted
-  2   bad command-line usage
+  0   success (serve and sim: also when stopped by SIGINT/SIGTERM, their normal end)
+  1   unexpected error, a run that aborted or was not confirmed, a command refused (cmd)
+  2   bad command-line usage, also a value in the wrong unit
   3   log recover: recovered, but some data was lost
-  69  robot, serial device, host or Zenoh endpoint unavailable
-  74  file could not be read or written
-  78  invalid configuration
+  69  robot, serial device, host or Zenoh endpoint unavailable (also: in use by another client)
+  74  a data file (log, log folder) could not be read or written
+  78  invalid or missing configuration file (trajectory, gains, scenario, serve config, zenoh)
   130 interrupted (SIGINT); 143 terminated (SIGTERM)
+units: data (Zenoh, logs, --json, config files) is SI; command-line speeds are mm/s and deg/s
+(README, "Units")
 """
 
 
