@@ -71,10 +71,11 @@ def test_refusals_and_mistakes(served):
     p = cmd(ep, "vel", "3000")
     assert p.returncode == 1 and p.stdout.startswith('cmd/vel {"v": 3.0, "w": 0.0}: refused (rejected): ')
     assert "beyond the limit 1.5 m/s" in p.stdout
-    n = len(rec.commands(Cmd.VEL))
+    t0 = time.monotonic()
     p = cmd(ep, "vel", "0.2")  # m/s typed where mm/s go: refused before anything is sent
     assert p.returncode == 2 and "for 0.2 m/s give V_MM_S 200" in p.stderr and p.stdout == ""
-    assert len(rec.commands(Cmd.VEL)) == n
+    time.sleep(0.3)
+    assert rec.motion(since=t0) == []  # (the driver keeps re-sending the held VEL 0: not motion)
     p = cmd(ep, "run", "nothere")
     assert p.returncode == 1 and "unknown trajectory 'nothere'" in p.stdout, p.stdout
     p = cmd(ep, "run", "../etc/passwd")

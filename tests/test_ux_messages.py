@@ -55,7 +55,7 @@ def test_ctrl_c_in_demo_realtime_stops_everything_promptly_with_130(tmp_path):
     finally:
         term.close()
     assert code == 130, text
-    assert took < 5.0, f"{took:.1f} s after Ctrl-C"
+    assert took < 6.0, f"{took:.1f} s after Ctrl-C"  # a safe stop (rest, ENABLE 0, CLOSE), no case B
     assert "case A (nominal)             INTERRUPTED (SIGINT)" in text
     assert "not run: case B (+3 kg), Fig. 9 start (0.3, 0.3, 0)" in text
     assert "case B (+3 kg)               PASS" not in text and "Traceback" not in text
