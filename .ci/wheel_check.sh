@@ -73,4 +73,40 @@ python3 "$repo/.ci/robot_pc_check.py" --wheel "$wheel" --emulator "$work/venv/bi
     --work "$work/robot-pc" >"$work/robot-pc.log" 2>&1 || { cat "$work/robot-pc.log"; exit 1; }
 tail -1 "$work/robot-pc.log"
 
+step "the extras on this wheel: plots, foxglove, ros2, dask (a second fresh venv)"
+python3 -m venv "$work/venv-extras"
+"$work/venv-extras/bin/python" -m pip install -q --upgrade pip >/dev/null 2>&1
+"$work/venv-extras/bin/pip" install -q "$wheel[plots,foxglove,ros2,dask]" >"$work/extras-install.log" 2>&1 \
+    || { cat "$work/extras-install.log"; exit 1; }
+mkdir "$work/extras" && (
+    cd "$work/extras"
+    export PATH="$work/venv-extras/bin:$PATH"
+    patrolbot foxglove-layout --out layout.json
+    python -c 'import json; json.load(open("layout.json"))'
+    mkdir logs
+    # a lockstep run with the live view and the ROS 2 node on an explicit loopback Zenoh port,
+    # its JSON and ROS 2 logs, then the report's figures from the JSON log
+    patrolbot run sim:// --trajectory circle --foxglove 0 --ros2 --log-format both --log logs/ \
+        --zenoh-listen "tcp/127.0.0.1:$(free_port)" --json > run.json
+    python -c 'import json; r = json.load(open("run.json")); assert not r["aborted"], r["reason"]; print("run:", r["cycles"], "cycles, max|xe|", r["metrics"]["max_xe_m"])'
+    json_log=$(ls logs/*.mcap | grep -v ros2 | head -1)
+    ros_log=$(ls logs/*ros2*.mcap | head -1)
+    patrolbot report "$json_log" --out figs
+    ls figs/*.png >/dev/null
+    python - "$ros_log" <<'PY'
+import sys
+from mcap.reader import make_reader
+with open(sys.argv[1], "rb") as f:
+    r = make_reader(f)
+    summary = r.get_summary()
+    enc = {s.encoding for s in summary.schemas.values()}
+    n = sum(summary.statistics.channel_message_counts.values())
+assert enc == {"ros2msg"}, enc
+print(f"ros2 log: {n} messages, schemas {sorted(enc)}")
+PY
+    patrolbot sweep --param d_alpha=-0.033,0.033 --param d_beta=-0.12,0.12 --scenario nominal --workers 2 \
+        --out sweep --no-progress --json | tail -1 | python -c 'import json, sys; s = json.load(sys.stdin)["summary"]; assert s["runs"] == 4 and not s["aborted"], s; print("sweep:", s["runs"], "runs, worst", round(s["worst_fraction_of_bar"], 3), "of the bar")'
+    ls sweep/heatmap_*.png  # the plots extra draws the worst figure over the swept pair
+)
+
 step "ok"
