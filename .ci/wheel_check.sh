@@ -3,7 +3,8 @@
 # into a fresh venv, and from a folder outside the checkout run `patrolbot demo`, `patrolbot info
 # sim://` and `patrolbot serve sim://` until it is ready on Zenoh (.ci/serve_ready.py); then follow
 # docs/robot-pc.md step by step with that wheel (.ci/robot_pc_check.py: every command block of the
-# page, in a sandbox root, the robot emulated on a pty, the systemd unit run as systemd runs it).
+# page, in a sandbox root, the robot emulated on a pty, the systemd unit run as systemd runs it);
+# then install it again with every extra (plots, foxglove, ros2, dask) in a second venv and use each.
 # Every Zenoh endpoint is an explicit free loopback port (never the default 7447), multicast off.
 #
 #   bash .ci/wheel_check.sh            # from anywhere; exits non-zero on the first failure
