@@ -22,6 +22,7 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from ..errors import IOFailure
+from ..interrupts import held
 from ..telemetry.mcap_log import ACTIVE_SUFFIX, CHUNK_LIMIT, LIBRARY, MESSAGE_OVERHEAD, final_path
 from . import messages as m
 from .names import BEST_EFFORT, INFINITE, KEEP_ALL, TRANSIENT_LOCAL, Qos
@@ -53,7 +54,11 @@ def offered_qos_profiles(qos: Qos) -> str:
 
 
 class Ros2McapLogger:
-    """A telemetry sink writing the ROS 2 topics of `endpoints` to an MCAP file (thread-safe)."""
+    """A telemetry sink writing the ROS 2 topics of `endpoints` to an MCAP file (thread-safe).
+
+    As in the JSON `McapLogger`, every call into the mcap Writer runs in `interrupts.held()`, so a
+    SIGINT/SIGTERM raised by the CLI's handler never stops a record half-written.
+    """
 
     def __init__(self, path: str | os.PathLike[str], options: Ros2Options, robot_id: str, *,
                  endpoints: Iterable[str] = DRIVER, truth_frame: str | None = None,
@@ -104,7 +109,7 @@ class Ros2McapLogger:
 
     def write(self, record: Any) -> None:
         """Convert one telemetry record and add the resulting ROS 2 messages."""
-        with self._lock:
+        with held(), self._lock:
             if self._closed:
                 return
             try:
@@ -141,7 +146,7 @@ class Ros2McapLogger:
 
     def close(self) -> None:
         """Finish the file and give it its final name (idempotent)."""
-        with self._lock:
+        with held(), self._lock:
             if self._closed:
                 return
             self._closed = True
