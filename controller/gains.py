@@ -85,7 +85,7 @@ LAW_GAINS: dict[str, tuple[type, str]] = {
 }
 
 
-def load_gains(law: str, name_or_path: str | Path | None = None, ts: float = TS_DEFAULT) -> Any:
+def load_gains(law: str, name_or_path: str | Path | None = None, ts: float = TS_DEFAULT) -> Gains:
     """Gains for `law` from configs/controllers/NAME.yaml (default: the law's own file) or a path."""
     if law not in LAW_GAINS:
         raise ConfigError(f"unknown controller {law!r}: known are {', '.join(LAW_GAINS)}")

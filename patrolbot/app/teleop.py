@@ -25,9 +25,12 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import LinkError, UnavailableError
+
+if TYPE_CHECKING:
+    from ..robot import Robot
 
 DEADMAN_S = 0.5
 VEL_STEP_MM_S = 50.0
@@ -204,7 +207,7 @@ class RobotLink:
 
     kind = "direct"
 
-    def __init__(self, robot: Any) -> None:
+    def __init__(self, robot: Robot) -> None:
         self.robot = robot
         self.name = robot.info.robot_id if robot.info else str(robot.robot)
         self.note = ""

@@ -25,10 +25,13 @@ import math
 import threading
 from collections import deque
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from . import records as rec
 from .records import Record
+
+if TYPE_CHECKING:
+    from .bus import TelemetryBus
 
 VIZ_PERIOD_S = 1.0
 PATH_SPACING_M = 0.05  # a trail pose per 5 cm ...
@@ -228,7 +231,7 @@ class VizTracker:
             self.emitted += 1
 
 
-def attach_viz(bus: Any, **kwargs: Any) -> VizTracker:
+def attach_viz(bus: TelemetryBus, **kwargs: Any) -> VizTracker:
     """Add a VizTracker to `bus` (a TelemetryBus) that writes the scene back into it."""
     tracker = VizTracker(bus.write, bus.robot_id, **kwargs)
     bus.add_sink(tracker)
