@@ -72,15 +72,19 @@ def test_live_run_topics_match_the_json_log(tracked):
     assert abs(got[0].msg.pose.position.x - 0.1) < 1e-3  # --initial-error 0.1,0.1,0
     seqs = [s.seq for s in got]
     assert seqs == list(range(1, len(got) + 1))
-    # the reference path: the reference poses of the run, in odom, republished (transient local)
+    # the reference path: the run's whole plan from its start, in odom, republished (transient local)
     paths = live["reference_path"].all()
     assert 30 <= len(paths) <= 40  # ~1 Hz of run time over 35.5 s, plus the final one
-    final = paths[-1].msg
     refs = [p for _, p in log["control/reference"]]
-    assert final.header.frame_id == "odom" and len(final.poses) > 100
-    assert (final.poses[-1].pose.position.x, final.poses[-1].pose.position.y) == \
+    first = paths[0].msg
+    assert first.header.frame_id == "odom" and len(first.poses) > 100
+    # the first message already ends where the run will end (the plan, not the part run so far)
+    assert (first.poses[-1].pose.position.x, first.poses[-1].pose.position.y) == \
         pytest.approx((refs[-1]["x"], refs[-1]["y"]), abs=0.011)
-    assert all(len(a.msg.poses) <= len(b.msg.poses) for a, b in zip(paths, paths[1:]))
+    assert (first.poses[0].pose.position.x, first.poses[0].pose.position.y) == \
+        pytest.approx((refs[0]["x"], refs[0]["y"]), abs=1e-9)
+    assert all([q.pose.position.x for q in a.msg.poses] == [q.pose.position.x for q in first.poses]
+               for a in paths)
     # ground truth: the emulator's, in the loop's odometry frame during a run
     truth = live["ground_truth"].all()
     assert len(truth) == len(log["sim/truth"])

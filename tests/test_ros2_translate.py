@@ -115,10 +115,11 @@ def test_reference_path_tracking_error_and_reference_frame():
         t = T0 + k * 100_000_000
         x = min(k, 24) * 0.06
         outs.append(tr.feed(record("control/reference", rec.reference(t, k * 0.1, x, 0.0, 0.0, 0.2, 0.0), t)))
-    first = one(outs[0], "reference_path")
-    assert first.header.frame_id == "odom" and len(first.poses) == 1
+    assert [e for e, _ in outs[0]] == ["tf"]  # a period in (a plan sent on the first cycle comes first)
+    first = one(outs[10], "reference_path")
+    assert first.header.frame_id == "odom" and len(first.poses) == 11
     paths = [one(o, "reference_path") for o in outs if any(e == "reference_path" for e, _ in o)]
-    assert len(paths) == 3  # t = 0, 1, 2 s
+    assert len(paths) == 2  # t = 1, 2 s
     assert len(paths[-1].poses) == 21 and paths[-1].poses[-1].pose.position.x == pytest.approx(1.2)
     tf = one(outs[3], "tf").transforms[0]
     assert (tf.header.frame_id, tf.child_frame_id) == ("odom", "reference")
@@ -127,13 +128,34 @@ def test_reference_path_tracking_error_and_reference_frame():
     assert end.poses[-1].pose.position.x == pytest.approx(1.44)
     assert end.poses[-1].header.stamp.nanosec == 900_000_000  # t = 2.9 s, not kept (at rest)
     # a new run (trajectory time starts again) starts a new path
-    again = one(tr.feed(record("control/reference", rec.reference(T0, 0.0, 5.0, 5.0, 0.0, 0.0, 0.0))),
+    tr.feed(record("control/reference", rec.reference(T0, 0.0, 5.0, 5.0, 0.0, 0.0, 0.0)))
+    t1 = T0 + 1_000_000_000
+    again = one(tr.feed(record("control/reference", rec.reference(t1, 1.0, 5.0, 5.0, 0.0, 0.0, 0.0), t1)),
                 "reference_path")
-    assert len(again.poses) == 1 and again.poses[0].pose.position.x == 5.0
+    assert [q.pose.position.x for q in again.poses] == [5.0, 5.0]  # the one kept + the latest
     err = one(tr.feed(record("control/error", rec.tracking_error(T0, 0.3, -0.2, 0.1))), "tracking_error")
     assert err.header.frame_id == "reference"
     assert (err.pose.position.x, err.pose.position.y) == (0.3, -0.2)
     assert m.quaternion_yaw(err.pose.orientation) == pytest.approx(0.1)
+
+
+def test_reference_path_is_the_whole_plan_once_the_scene_sends_it():
+    tr = translator(odom_frame="pb/odom")
+    plan = rec.poses_in_frame(T0, [rec.pose3d(0.0, 0.0, 0.0), rec.pose3d(1.0, 0.5, 0.4),
+                                   rec.pose3d(2.0, 1.0, -0.3)])
+    before = tr.feed(record("control/reference", rec.reference(T0, 0.0, 0.0, 0.0, 0.0, 0.2, 0.0)))
+    assert [e for e, _ in before] == ["tf"]  # the run's first cycle: its plan follows
+    path = one(tr.feed(record("viz/reference_path", plan)), "reference_path")
+    assert path.header.frame_id == "pb/odom" and len(path.poses) == 3
+    assert [(q.pose.position.x, q.pose.position.y) for q in path.poses] == [(0, 0), (1.0, 0.5), (2.0, 1.0)]
+    assert m.quaternion_yaw(path.poses[2].pose.orientation) == pytest.approx(-0.3)
+    # from now on the control cycles move the reference frame only; the plan is the path
+    for k in range(1, 30):
+        t = T0 + k * 100_000_000
+        ref = rec.reference(t, k * 0.1, 0.06 * k, 0.0, 0.0, 0.2, 0.0)
+        outs = tr.feed(record("control/reference", ref, t))
+        assert [e for e, _ in outs] == ["tf"]
+    assert tr.feed(record("control/summary", rec.run_summary(T0 + 3_000_000_000, {}))) == []
 
 
 def test_ground_truth_frame_and_what_is_not_published():

@@ -62,7 +62,7 @@ STREAM_ENDPOINTS: dict[str, tuple[str, ...]] = {
     "state/odom": ("odom",), "state/tf": ("tf", "tf_static"), "state/wheels": ("joint_states",),
     "state/battery": ("battery_state",), "state/link": ("diagnostics",),
     "control/reference": ("reference_path", "tf"), "control/error": ("tracking_error",),
-    "sim/truth": ("ground_truth",),
+    "viz/reference_path": ("reference_path",), "sim/truth": ("ground_truth",),
 }
 
 PATH_MIN_STEP_M = 0.05  # reference_path keeps a pose when it moved this far ...
@@ -137,6 +137,7 @@ class Translator:
         self._path_tail: Any = None
         self._path_t: float | None = None
         self._last_path_pub_ns: int | None = None
+        self._plan = False  # the whole planned path arrives as viz/reference_path (then it is used)
 
     # ---- the one entry point ----------------------------------------------------------------
 
@@ -289,11 +290,11 @@ class Translator:
         if "tf" in self._on:
             out.append(("tf", m.tf_message([m.transform(t, self.o.odom_frame, self.o.reference_frame,
                                                         x, y, th)])))
-        if "reference_path" not in self._on:
+        if "reference_path" not in self._on or self._plan:
             return out
         new_run = self._path_t is None or tr < self._path_t - 1e-9
-        if new_run:
-            self._path, self._path_last, self._path_tail, self._last_path_pub_ns = [], None, None, None
+        if new_run:  # first published a period in, so that a plan sent on this cycle comes first
+            self._path, self._path_last, self._path_tail, self._last_path_pub_ns = [], None, None, t
         self._path_t = tr
         last = self._path_last
         self._path_tail = m.pose_stamped(t, self.o.odom_frame, x, y, th)
@@ -315,6 +316,22 @@ class Translator:
         if self._path_tail is not None and (not poses or poses[-1] is not self._path_tail):
             poses.append(self._path_tail)
         return "reference_path", m.path(t, self.o.odom_frame, poses)
+
+    def _planned_path(self, p: dict[str, Any], t: int) -> list[tuple[str, Any]]:
+        """The run's whole reference path (the scene's viz/reference_path, sent when a run starts and
+        then at 1 Hz): from then on reference_path carries the plan, not the part already run."""
+        if "reference_path" not in self._on:
+            return []
+        self._plan = True
+        self._path, self._path_tail = [], None
+        self._last_path_pub_ns = t
+        poses = []
+        for q in p.get("poses", ()):
+            pos, o = q["position"], q["orientation"]
+            yaw = math.atan2(2.0 * (o["w"] * o["z"] + o["x"] * o["y"]),
+                             1.0 - 2.0 * (o["y"] ** 2 + o["z"] ** 2))
+            poses.append(m.pose_stamped(t, self.o.odom_frame, pos["x"], pos["y"], yaw))
+        return [("reference_path", m.path(t, self.o.odom_frame, poses))]
 
     def _summary(self, p: dict[str, Any], t: int) -> list[tuple[str, Any]]:  # noqa: ARG002
         if "reference_path" in self._on and self._path:
@@ -338,5 +355,5 @@ class Translator:
         "state/odom": _odom, "state/tf": _tf, "state/wheels": _wheel_msg, "state/battery": _battery_msg,
         "state/info": _info, "state/link": _link,
         "control/reference": _reference, "control/error": _error, "control/summary": _summary,
-        "sim/truth": _truth,
+        "viz/reference_path": _planned_path, "sim/truth": _truth,
     }
