@@ -27,6 +27,8 @@ OTHER_HASHES = {
     "nav_msgs/msg/Path": "RIHS01_1957a5bb3cee5da65c4e52e52b65a93df227efce4c20f8458b36e73066ca334b",
     "geometry_msgs/msg/PoseStamped":
         "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
+    # as published projects list it (one captured with `ros2 topic info -v` on a live ROS 2 graph)
+    "rosgraph_msgs/msg/Clock": "RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564",
 }
 
 
@@ -36,6 +38,7 @@ OTHER_HASHES = {
     (n.QOS_SENSOR_DATA, "2::,5:,:,:,,"),
     (n.QOS_TF, "::,100:,:,:,,"),
     (n.QOS_LATCHED, ":1:,1:,:,:,,"),
+    (n.QOS_CLOCK, "2::,1:,:,:,,"),  # rclcpp ClockQoS
     (n.Qos(history=n.KEEP_ALL, depth=0), "::2,:,:,:,,"),
     (n.Qos(depth=42), "::,:,:,:,,"),
     (n.Qos(depth=1, lifespan=(10, 0)), "::,1:,:10,0:,,"),

@@ -8,7 +8,7 @@ import math
 import time
 
 import pytest
-from helpers_ros2 import TS, Topic, graph, ros_session, wait_until
+from helpers_ros2 import TS, Topic, graph, parse_token, ros_session, wait_until
 from helpers_zenoh import endpoint, free_port
 from mcap.reader import make_reader
 
@@ -170,11 +170,25 @@ def test_replay_ros2_republishes_a_json_log_as_ros2_topics(tracked):
     try:
         odom = Topic(ros, f"{NS}/odom", ODOM)
         err = Topic(ros, f"{NS}/tracking_error", POSE_STAMPED)
+        clock = Topic(ros, "/clock", "rosgraph_msgs/msg/Clock")
+        tokens: list[str] = []  # the graph while the replay runs (its node is gone after)
+        lv = ros.liveliness().declare_subscriber("@ros2_lv/0/**", lambda s: tokens.append(str(s.key_expr)))
         assert main(["replay", str(d / "run.mcap"), "--rate", "0", "--ros2", "--zenoh-connect", ep]) == 0
+        lv.undeclare()
+        seen = [parse_token(t) for t in tokens]
         n = len(log["state/odom"])
         assert wait_until(lambda: len(odom) == n, 5.0), (len(odom), n)
         assert len(err) == len(log["control/error"])
         assert [s.msg.pose.position.x for s in err.all()] == [p["xe"] for _, p in log["control/error"]]
         assert [s.seq for s in odom.all()] == list(range(1, len(odom) + 1))
+        # /clock: the log's time for use_sim_time nodes, at most 100 Hz of log time, never backwards,
+        # from the log's first record to its last, and ahead of (or at) the odometry it precedes
+        ticks = [c.msg.clock.sec * 1_000_000_000 + c.msg.clock.nanosec for c in clock.all()]
+        times = sorted(t for recs in log.values() for t, _ in recs)
+        assert len(ticks) > 0.9 * len({t // 100_000_000 for t in times})  # about one per control cycle
+        assert ticks == sorted(ticks) and all(b - a >= 10_000_000 for a, b in zip(ticks, ticks[1:]))
+        assert ticks[0] == times[0] and times[-1] - ticks[-1] < 10_000_000
+        pubs = [e for e in seen if e.kind == "MP" and e.topic == "/clock"]
+        assert pubs and pubs[0].type == "rosgraph_msgs/msg/Clock" and pubs[0].qos == "2::,1:,:,:,,"
     finally:
         ros.close()

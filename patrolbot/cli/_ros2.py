@@ -266,4 +266,5 @@ def replay_node(args: argparse.Namespace, session: Any, robot_id: str, path: str
         if len(parts) == 3:
             streams.append(parts[2])
     return Ros2Node(session, opts, robot_id, node_name=f"{opts.node_name}_replay",
-                    endpoints=endpoints_for_streams(streams), truth_frame=opts.odom_frame, block=True)
+                    endpoints=[*endpoints_for_streams(streams), "clock"], truth_frame=opts.odom_frame,
+                    block=True)

@@ -27,8 +27,9 @@ DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 TWIST = "geometry_msgs/msg/Twist"
 TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
+CLOCK = "rosgraph_msgs/msg/Clock"
 ALL_TYPES = (ODOMETRY, PATH, TF_MESSAGE, JOINT_STATE, BATTERY_STATE, DIAGNOSTIC_ARRAY, POSE_STAMPED,
-             TWIST, TWIST_STAMPED)
+             TWIST, TWIST_STAMPED, CLOCK)
 
 Time = _T["builtin_interfaces/msg/Time"]
 Header = _T["std_msgs/msg/Header"]
@@ -50,6 +51,7 @@ BatteryState = _T[BATTERY_STATE]
 DiagnosticArray = _T[DIAGNOSTIC_ARRAY]
 DiagnosticStatus = _T["diagnostic_msgs/msg/DiagnosticStatus"]
 KeyValue = _T["diagnostic_msgs/msg/KeyValue"]
+Clock = _T[CLOCK]
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3  # DiagnosticStatus levels
 _EMPTY_F64 = np.zeros(0, dtype=np.float64)
@@ -161,6 +163,11 @@ def diagnostic_array(t_ns: int, statuses: list[Any]) -> Any:
 
 def pose_stamped(t_ns: int, frame_id: str, x: float, y: float, theta: float) -> Any:
     return PoseStamped(header=header(t_ns, frame_id), pose=pose2d(x, y, theta))
+
+
+def clock(t_ns: int) -> Any:
+    """rosgraph_msgs/Clock: the time a replay stands at (for nodes with use_sim_time)."""
+    return Clock(clock=stamp(t_ns))
 
 
 def path(t_ns: int, frame_id: str, poses: list[Any]) -> Any:

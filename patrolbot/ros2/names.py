@@ -154,6 +154,7 @@ QOS_DEFAULT = Qos()  # rclcpp QoS(10): reliable, volatile, keep last 10
 QOS_SENSOR_DATA = Qos(reliability=BEST_EFFORT, depth=5)  # rclcpp SensorDataQoS()
 QOS_TF = Qos(depth=100)  # tf2 DynamicBroadcasterQoS
 QOS_LATCHED = Qos(durability=TRANSIENT_LOCAL, depth=1)  # tf2 StaticBroadcasterQoS, latched topics
+QOS_CLOCK = Qos(reliability=BEST_EFFORT, depth=1)  # rclcpp ClockQoS (sensor data, keep last 1)
 
 
 # ---- tokens, GIDs, attachments ---------------------------------------------------------------

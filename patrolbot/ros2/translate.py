@@ -17,6 +17,7 @@ from typing import Any
 from . import messages as m
 from .names import (
     PUBLISHER,
+    QOS_CLOCK,
     QOS_DEFAULT,
     QOS_LATCHED,
     QOS_SENSOR_DATA,
@@ -52,6 +53,7 @@ ENDPOINTS: dict[str, Endpoint] = {e.id: e for e in (
     Endpoint("reference_path", "reference_path", m.PATH, QOS_LATCHED),
     Endpoint("tracking_error", "tracking_error", m.POSE_STAMPED, QOS_DEFAULT),
     Endpoint("ground_truth", "ground_truth", m.ODOMETRY, QOS_DEFAULT),
+    Endpoint("clock", "/clock", m.CLOCK, QOS_CLOCK),  # replays only: the log's time
 )}
 DRIVER = ("odom", "tf", "tf_static", "battery_state", "joint_states", "diagnostics")
 TRACKING = ("reference_path", "tracking_error")
@@ -65,6 +67,7 @@ STREAM_ENDPOINTS: dict[str, tuple[str, ...]] = {
     "viz/reference_path": ("reference_path",), "sim/truth": ("ground_truth",),
 }
 
+CLOCK_PERIOD_NS = 10_000_000  # /clock at most every 10 ms of log time (100 Hz, as `ros2 bag play --clock`)
 PATH_MIN_STEP_M = 0.05  # reference_path keeps a pose when it moved this far ...
 PATH_MIN_TURN_RAD = math.radians(3.0)  # ... or turned this much since the last one kept
 PATH_MAX_POSES = 20000  # beyond: every other pose is dropped (a 30-minute run at 10 Hz fits)
@@ -138,10 +141,27 @@ class Translator:
         self._path_t: float | None = None
         self._last_path_pub_ns: int | None = None
         self._plan = False  # the whole planned path arrives as viz/reference_path (then it is used)
+        self._clock_ns: int | None = None  # the last /clock sent (replays)
 
     # ---- the one entry point ----------------------------------------------------------------
 
     def feed(self, record: Any) -> list[tuple[str, Any]]:
+        if "clock" in self._on:
+            tick = self._tick(record.log_time_ns)
+            out = self._feed(record)
+            return tick + out if tick else out
+        return self._feed(record)
+
+    def _tick(self, t: int) -> list[tuple[str, Any]]:
+        """/clock before the messages of a record when the log's time moved on (or jumped back: a
+        replay loops)."""
+        last = self._clock_ns
+        if last is not None and 0 <= t - last < CLOCK_PERIOD_NS:
+            return []
+        self._clock_ns = t
+        return [("clock", m.clock(t))]
+
+    def _feed(self, record: Any) -> list[tuple[str, Any]]:
         parts = record.topic.split("/", 2)
         if len(parts) < 3:
             return []
