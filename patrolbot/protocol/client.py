@@ -282,6 +282,25 @@ class ClientSession:
         """Lockstep cycles asked for that have not arrived yet."""
         return self.cycle_requested - self.cycle_received
 
+    def next_timer(self) -> float:
+        """The earliest time at which `poll()` has work to do (`float("inf")`: none until more bytes
+        arrive or the caller acts). An event loop may sleep until then; polling earlier is harmless."""
+        if self.state is _S.CONNECTED:
+            t = self.t
+            if self.lockstep:
+                if self.steps_outstanding <= 0:
+                    return NEVER
+                due = self._step_progress_at + t.sip_timeout_s
+                if t.lockstep_restep_s:
+                    due = min(due, self._restep_at + t.lockstep_restep_s)
+                return due
+            due = NEVER if self.last_sip is None else self.last_sip + t.sip_timeout_s
+            refresh = t.refresh_s
+            for cmd in self._held:
+                due = min(due, self._held_sent.get(cmd, 0.0) + refresh)
+            return min(due, self._last_send + refresh)
+        return min(self._timeout_at, self._resend_at)
+
     def poll(self, now: float) -> None:
         """Run timers: handshake timeouts and retries, keep-alive, link-loss detection, close."""
         if self.state is _S.CONNECTED:
@@ -293,7 +312,8 @@ class ClientSession:
             _ON_RESEND[self.state](self, now)
 
     def close(self, now: float, reason: str = "closed by client") -> None:
-        """Clean disconnect: VEL 0 + RVEL 0, ENABLE 0, then CLOSE 1 after close_gap_s.
+        """Clean disconnect: VEL 0 + RVEL 0, ENABLE 0, then CLOSE 1 after close_gap_s (in lockstep
+        at once: the robot's clock does not run between steps, so the gap would be none for it).
 
         Any state; a no-op once closing, closed or failed."""
         if self.state in (_S.CLOSED, _S.FAILED, _S.CLOSING):
@@ -305,7 +325,10 @@ class ClientSession:
             self._cmd(Cmd.VEL, 0, now)
             self._cmd(Cmd.RVEL, 0, now)
             self._cmd(Cmd.ENABLE, 0, now)
-            self._enter(_S.CLOSING, timeout_at=now + self.t.close_gap_s)
+            # In lockstep the robot's clock stands still between steps: a wall-clock gap before
+            # CLOSE would be no time at all for the robot, so CLOSE is due at once.
+            gap = 0.0 if self.lockstep and self.state is _S.CONNECTED else self.t.close_gap_s
+            self._enter(_S.CLOSING, timeout_at=now + gap)
         elif self.identity is not None:
             # Synced but not open (e.g. unknown subclass): CLOSE like ARIA, harmless in wait mode.
             self._cmd(Cmd.CLOSE, 1, now)

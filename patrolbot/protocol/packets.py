@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, make_dataclass
 from enum import IntEnum
+from operator import attrgetter
 from typing import ClassVar, Self
 
 from .framing import ProtocolError
@@ -210,6 +211,28 @@ class StandardSip:
 
     def encode(self) -> bytes:
         """The SIP body: core, sonar list, then the extension groups that are set."""
+        # Hot path (the emulator sends one per cycle): the set extension fields are a prefix of
+        # whole groups and every value fits, so one pack does it; anything else takes the path
+        # below, which names what is wrong.
+        ext = _sip_ext_values(self)
+        try:
+            m = ext.index(None)
+        except ValueError:
+            m = len(ext)
+        enc = _SIP_ENC_BY_SET.get(m)
+        sonar = self.sonar
+        if enc is not None and len(sonar) <= 255 and ext[m:] == _SIP_NONES[m:]:
+            try:
+                head = _SIP_CORE.pack(
+                    PacketType.SIP_MOVING if self.moving else PacketType.SIP_STOPPED, self.x, self.y,
+                    self.th, self.left_vel, self.right_vel, self.battery, self.stall_bumpers,
+                    self.control, self.flags, self.compass, len(sonar))
+                tail = enc.pack(*ext[:m])
+                if not sonar:
+                    return head + tail
+                return b"".join((head, *(_SONAR.pack(i, r) for i, r in sonar), tail))
+            except (struct.error, TypeError, ValueError):
+                pass
         try:
             parts = [
                 _SIP_CORE.pack(
@@ -264,10 +287,20 @@ class StandardSip:
         sonar = tuple(_SONAR.iter_unpack(body[20:e])) if k else ()
         # Complete groups only: a partial group (ARIA would reject it) and trailing bytes are ignored.
         st, absent = _SIP_EXT_BY_LEN[min(n - e, len(_SIP_EXT_BY_LEN) - 1)]
-        return cls(
+        if cls is not StandardSip:  # a subclass may have another layout: its own constructor
+            return cls(
+                x, y, th, lv, rv, batt, stall, control, flags, compass, sonar, ptype == PacketType.SIP_MOVING,
+                *st.unpack_from(body, e), *absent,
+            )  # fmt: skip
+        # The frozen dataclass's __init__ stores each of the 26 fields through object.__setattr__,
+        # two thirds of the decode time. The twin below has the same slots and a plain __init__;
+        # its instance, re-classed, is that StandardSip (same layout, same values, frozen again).
+        sip = _SipSlots(
             x, y, th, lv, rv, batt, stall, control, flags, compass, sonar, ptype == PacketType.SIP_MOVING,
             *st.unpack_from(body, e), *absent,
         )  # fmt: skip
+        sip.__class__ = StandardSip
+        return sip  # type: ignore[no-any-return]
 
     # Bit fields (spec 4.3).
     @property
@@ -313,6 +346,22 @@ class StandardSip:
     def battery_volts(self) -> float:
         """Real battery voltage if the SIP has it (BATTERYX10), else the 12 V-normalised one."""
         return (self.battery if self.battery_x10 is None else self.battery_x10) / 10.0
+
+
+# StandardSip's hot paths (see decode and encode): a twin class with the same slots in the same
+# order and a plain __init__, and one struct per count of leading extension groups that are set.
+_SipSlots = make_dataclass(
+    "_SipSlots", [f.name for f in fields(StandardSip)], slots=True, eq=False, repr=False, match_args=False)
+assert _SipSlots.__slots__ == StandardSip.__slots__  # type: ignore[attr-defined]  # layout for __class__
+_sip_ext_values = attrgetter(*_SIP_EXT_NAMES)
+_SIP_NONES: tuple[None, ...] = (None,) * len(_SIP_EXT_NAMES)
+_SIP_ENC_BY_SET: dict[int, struct.Struct] = {}
+_fmt, _count = "<", 0
+_SIP_ENC_BY_SET[0] = struct.Struct(_fmt)
+for _names, _st in _SIP_GROUPS:
+    _fmt, _count = _fmt + _st.format[1:], _count + len(_names)
+    _SIP_ENC_BY_SET[_count] = struct.Struct(_fmt)
+del _fmt, _count, _names, _st
 
 
 # ---------------------------------------------------------------------------------------------
