@@ -6,7 +6,9 @@ expected, so the CLI can print it as one line.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import threading
 import types
 import typing
 from pathlib import Path
@@ -21,6 +23,13 @@ if TYPE_CHECKING:
 
 T = TypeVar("T", bound="DataclassInstance")
 
+# Parsed YAML by file text: a run loads the same few files again and again (every connect looks
+# at every robot parameter file), and PyYAML's parser costs milliseconds per file. Keyed on the
+# text itself, so an edited file is always parsed again; callers get a copy they may change.
+_YAML_CACHE: dict[str, Any] = {}
+_YAML_CACHE_MAX = 256
+_YAML_LOCK = threading.Lock()
+
 
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping; syntax errors name the file, line and column."""
@@ -31,6 +40,10 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{p}: file not found") from None
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read ({exc.strerror})") from None
+    with _YAML_LOCK:
+        cached = _YAML_CACHE.get(text, _YAML_LOCK)
+    if cached is not _YAML_LOCK:
+        return copy.deepcopy(cached)
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -42,6 +55,10 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: expected a mapping at the top level, got {type(data).__name__}")
+    with _YAML_LOCK:
+        if len(_YAML_CACHE) >= _YAML_CACHE_MAX:
+            _YAML_CACHE.pop(next(iter(_YAML_CACHE)))
+        _YAML_CACHE[text] = copy.deepcopy(data)
     return data
 
 

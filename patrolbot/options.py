@@ -38,6 +38,11 @@ class RobotOptions:
     reconnect_max_s: float = 5.0
     max_reconnect_attempts: int = 0  # 0: no limit
     timing: SessionTiming | None = None  # ARIA's handshake timings (tests shrink them)
+    # ARIA pauses 70 ms between SYNC steps and 100 ms before OPEN, for the firmware's sake. A
+    # client that asks for lockstep talks to an emulator (a robot refuses lockstep), which answers
+    # at once: None = skip those pauses when lockstep is asked for over a byte stream (TCP,
+    # sim://), keep them on serial lines; True/False = always/never. An explicit `timing` wins.
+    fast_handshake: bool | None = None
     queue_size: int = 1000  # states kept for a slow reader before the oldest is dropped
     robot_id: str | None = None  # default: the CONFIG serial (else SYNC2 name), lower-cased
     transport_options: Mapping[str, object] = field(default_factory=dict)  # for the endpoint's scheme

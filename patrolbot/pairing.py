@@ -128,6 +128,10 @@ class CyclePairer:
             self._early_precise = truth
         return []
 
+    def deadline(self) -> float:
+        """When `due` hands the waiting SIP on (inf: no SIP waiting)."""
+        return float("inf") if self._pending is None else self._pending[2] + self.wait_s
+
     def due(self, now: float) -> list[Out]:
         """The waiting SIP, if it has waited `wait_s` for companions that did not come."""
         if self._pending is not None and now - self._pending[2] > self.wait_s:

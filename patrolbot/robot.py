@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import logging
 import math
+import select
 import selectors
+import socket
 import threading
 import time
 from collections import deque
@@ -48,10 +50,11 @@ from .transport import Endpoint, RobotAddress, Transport, open_endpoint, parse_r
 
 log = logging.getLogger("patrolbot.robot")
 
-POLL_S = 0.01  # I/O loop granularity: session timers are 10 ms apart at worst
-# Connected with nothing pending, the session only has its keep-alive (0.5 s) and SIP timeout
-# (0.5 s) timers, and SIPs wake the loop anyway: a finer tick only burns CPU (patrolbot bench cycle).
-IDLE_POLL_S = 0.05
+POLL_S = 0.01  # how often close() looks at a link that is shutting down
+# The I/O thread sleeps until the next timer of the session (ClientSession.next_timer: handshake
+# steps, keep-alive, SIP timeout, re-step) or of the pairer, or until bytes or a wake-up arrive: a
+# connected robot costs one wake-up per SIP (patrolbot bench cycle). MAX_WAIT_S bounds any sleep.
+MAX_WAIT_S = 1.0
 MOVE_LIMIT_MM = 5000  # ARIA advises keeping MOVE within (-5000, 5000] (spec 6.5)
 HANDSHAKE_REOPENS = 3  # TCP reconnects inside one handshake after a stale-session CLOSE
 
@@ -122,6 +125,11 @@ class Robot:
         self._want_sim_truth = (self.endpoint.sim_truth_default if opts.sim_truth is None
                                 else opts.sim_truth)
         self._timing = replace(opts.timing or cs.SessionTiming(), sip_timeout_s=opts.link_timeout_s)
+        fast = opts.fast_handshake
+        if fast is None:
+            fast = bool(self._want_lockstep) and not self.endpoint.serial
+        if fast and opts.timing is None:
+            self._timing = replace(self._timing, sync_step_pause_s=0.0, open_delay_s=0.0)
 
         self._lock = threading.RLock()
         self._cond = threading.Condition(self._lock)
@@ -133,6 +141,8 @@ class Robot:
         self._queue: deque[RobotState] = deque()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        # Wakes the I/O thread out of its wait (close, link changes, the end of caller-driven I/O).
+        self._wake_pair: tuple[socket.socket, socket.socket] | None = None
         self._transport: Transport | None = None
         self._session: ClientSession | None = None
         self._param_sets: ParamSets | None = None
@@ -186,6 +196,9 @@ class Robot:
             self._param_sets = load_param_sets()  # YAML here, never in the I/O thread
         self._stop.clear()
         self._handshake_reopens = 0
+        self._wake_pair = socket.socketpair()
+        for sock in self._wake_pair:
+            sock.setblocking(False)
         try:
             self.endpoint.start()
             self._start_session(first=True)
@@ -212,20 +225,25 @@ class Robot:
             with self._lock:
                 sess = self._session
                 if sess is not None and self._transport is not None and not sess.closed:
-                    sess.close(time.monotonic())
+                    now = time.monotonic()
+                    sess.close(now)
+                    sess.poll(now)  # lockstep: CLOSE is due at once (no gap in robot time)
                     self._flush_quiet()
+            self._wake()  # a parked I/O thread (lockstep) takes the link back to finish the close
             deadline = time.monotonic() + self._timing.close_gap_s + 0.5
-            while self._thread is not None and self._thread.is_alive() and time.monotonic() < deadline:
-                with self._lock:
-                    if (self._session is None or self._session.closed
+            while self._thread is not None and self._thread.is_alive():
+                with self._cond:
+                    left = deadline - time.monotonic()
+                    if (left <= 0 or self._session is None or self._session.closed
                             or self._link.state not in waiting_in):
                         break
-                time.sleep(POLL_S)
+                    self._cond.wait(min(left, POLL_S))
         finally:
             self._teardown()
 
     def _teardown(self) -> None:
         self._stop.set()
+        self._wake()
         with self._lock:
             t, self._thread = self._thread, None
         if t is not None and t is not threading.current_thread():
@@ -235,6 +253,27 @@ class Robot:
             self._link.closed()
             self._cond.notify_all()
         self.endpoint.close()
+        if t is None or not t.is_alive():
+            pair, self._wake_pair = self._wake_pair, None
+            for sock in pair or ():
+                sock.close()
+
+    def _wake(self) -> None:
+        """Wake the I/O thread out of its wait (it looks at the link again)."""
+        pair = self._wake_pair
+        if pair is not None:
+            try:
+                pair[1].send(b"w")
+            except OSError:  # full (it is awake anyway) or closed
+                pass
+
+    def _caller_pumps(self) -> bool:
+        """Lockstep, connected: the caller of next_state() reads the link itself, the I/O thread
+        is parked. Each cycle is then one write (the commands and the SIM_STEP) and one read in
+        the caller's thread: no hand-off between threads. Call with the lock held."""
+        sess = self._session
+        return (sess is not None and sess.lockstep and sess.connected and self._transport is not None
+                and self._link.state == LinkState.CONNECTED)
 
     # ---- states ------------------------------------------------------------------------------
 
@@ -252,14 +291,26 @@ class Robot:
             if (self._link.state == LinkState.CONNECTED and sess is not None and sess.connected
                     and sess.lockstep and sess.steps_outstanding <= 0):
                 sess.step(time.monotonic(), 1)
-                self._flush_quiet()
-            while not self._queue:
-                left = deadline - time.monotonic()
+            self._flush_quiet()  # lockstep: this cycle's commands and its SIM_STEP, in one write
+        while True:
+            with self._cond:
+                if self._queue:
+                    return self._queue.popleft()
                 self._raise_if_down()
+                now = time.monotonic()
+                left = deadline - now
                 if left <= 0:
                     raise LinkTimeout(f"no SIP from {self.robot} within {timeout:g} s ({self._link.state})")
-                self._cond.wait(min(left, 0.05))
-            return self._queue.popleft()
+                if not self._caller_pumps():
+                    self._cond.wait(min(left, 0.5))  # the I/O thread delivers (and notifies)
+                    continue
+                tr = self._transport
+                assert tr is not None
+                wait = min(left, self._io_timeout(now))  # session timers, a SIP waiting for companions
+            ready = _readable(tr, wait)  # outside the lock: commands from other threads go on
+            with self._cond:
+                if self._transport is tr and self._caller_pumps():
+                    self._pump(tr, ready, time.monotonic())
 
     def _raise_if_down(self) -> None:
         reason = self._link.take_loss()
@@ -485,7 +536,10 @@ class Robot:
                     self._warn.warn(f"refuse:{why}", f"motion command ignored: {why}")
                     return False
             fn(sess, time.monotonic())
-            self._flush_quiet()
+            if not self._caller_pumps():
+                self._flush_quiet()
+            # (lockstep: the bytes leave with the next SIM_STEP, or with close(): the robot's clock
+            # stands still until then, so nothing can act on them earlier)
             return True
 
     def _motion_blocked(self) -> str:
@@ -542,14 +596,18 @@ class Robot:
                     self._connect_error = UnavailableError(
                         f"{self.robot}: handshake did not finish within {timeout:g} s")
                     break
-                self._cond.wait(min(left, 0.05))
+                self._cond.wait(min(left, 0.5))  # the I/O thread notifies on every outcome
             err = self._connect_error
         if err is not None:
             raise err
 
     def _run(self) -> None:
         sel = selectors.DefaultSelector()
+        wake = self._wake_pair[0] if self._wake_pair is not None else None
+        if wake is not None:
+            sel.register(wake, selectors.EVENT_READ, None)
         registered: Transport | None = None
+        idle_spins = 0
         try:
             while not self._stop.is_set():
                 tr = self._transport
@@ -558,43 +616,69 @@ class Robot:
                                                 self.robot):
                         break
                     continue
-                if registered is not tr:
-                    for key in list(sel.get_map().values()):
-                        sel.unregister(key.fileobj)
-                    try:
-                        sel.register(tr.fileno(), selectors.EVENT_READ)
-                    except (LinkError, ValueError, OSError) as exc:
-                        self._lost(f"cannot wait on the link ({exc})")
-                        continue
-                    registered = tr
-                sess0 = self._session
-                idle = (not self._pairer.pending and sess0 is not None and sess0.connected
-                        and self._link.state == LinkState.CONNECTED)
-                ready = sel.select(IDLE_POLL_S if idle else POLL_S)
                 with self._cond:
-                    if self._transport is not tr or self._session is None:
+                    parked = self._caller_pumps()
+                    timeout = MAX_WAIT_S if parked else self._io_timeout(time.monotonic())
+                want = None if parked else tr
+                if registered is not want:
+                    for key in list(sel.get_map().values()):
+                        if key.data is not None:
+                            sel.unregister(key.fileobj)
+                    registered = None
+                    if want is not None:
+                        try:
+                            sel.register(want.fileno(), selectors.EVENT_READ, "link")
+                        except (LinkError, ValueError, OSError) as exc:
+                            self._lost(f"cannot wait on the link ({exc})")
+                            continue
+                        registered = want
+                # A timer already due is run at once; twice in a row without progress, wait 1 ms.
+                idle_spins = idle_spins + 1 if timeout <= 0 else 0
+                ready = False
+                for key, _ in sel.select(0.001 if idle_spins > 1 else timeout):
+                    if key.data is None:
+                        _drain(key.fileobj)  # type: ignore[arg-type]
+                    else:
+                        ready = True
+                with self._cond:
+                    if self._transport is not tr or self._session is None or self._caller_pumps():
                         continue
-                    sess = self._session
-                    now = time.monotonic()
-                    try:
-                        if ready:
-                            data = tr.read()
-                            if data:
-                                sess.receive_data(data, now)
-                        sess.poll(now)
-                        self._flush()
-                        self._handle_events(now)
-                        self._flush()
-                    except LinkError as exc:
-                        self._lost(str(exc))
-                        continue
-                    self._deliver(self._pairer.due(now))
-                    if sess.closed and self._link.state != LinkState.CONNECTING:
-                        self._link.closed()
-                        self._cond.notify_all()
+                    if self._pump(tr, ready, time.monotonic()):
                         break
         finally:
             sel.close()
+
+    def _io_timeout(self, now: float) -> float:
+        """Seconds until the session's or the pairer's next timer (lock held)."""
+        sess = self._session
+        due = sess.next_timer() if sess is not None else now + POLL_S
+        if self._pairer.pending:
+            due = min(due, self._pairer.deadline())
+        return min(MAX_WAIT_S, max(0.0, due - now))
+
+    def _pump(self, tr: Transport, ready: bool, now: float) -> bool:
+        """One round of I/O (lock held): read what `ready` says is there, feed the session, run its
+        timers, send what it has, handle its events, deliver states. True once the session closed."""
+        sess = self._session
+        assert sess is not None
+        try:
+            if ready:
+                data = tr.read()
+                if data:
+                    sess.receive_data(data, now)
+            sess.poll(now)
+            self._flush()
+            self._handle_events(now)
+            self._flush()
+        except LinkError as exc:
+            self._lost(str(exc))
+            return False
+        self._deliver(self._pairer.due(now))
+        if sess.closed and self._link.state != LinkState.CONNECTING:
+            self._link.closed()
+            self._cond.notify_all()
+            return True
+        return False
 
     def _flush(self) -> None:
         sess, tr = self._session, self._transport
@@ -753,6 +837,7 @@ class Robot:
         tr.set_baud(ev.restore)
 
     def _lost(self, reason: str) -> None:
+        self._wake()  # caller-driven I/O ends with the link; the I/O thread reconnects or ends
         with self._cond:
             if self._link.state in (LinkState.LOST, LinkState.CLOSED) and self._transport is None:
                 return
@@ -789,6 +874,24 @@ class Robot:
         tr, self._transport = self._transport, None
         if tr is not None:
             tr.close()
+
+
+def _readable(tr: Transport, timeout: float) -> bool:
+    """Wait up to `timeout` s for the link to have bytes (or EOF) to read."""
+    try:
+        poller = select.poll()
+        poller.register(tr.fileno(), select.POLLIN)
+        return bool(poller.poll(timeout * 1000.0))
+    except (LinkError, ValueError, OSError):
+        return True  # closed under us: the read reports it
+
+
+def _drain(sock: socket.socket) -> None:
+    try:
+        while sock.recv(4096):
+            pass
+    except OSError:  # BlockingIOError once empty
+        pass
 
 
 def _round(x: float) -> int:
