@@ -37,6 +37,7 @@ from patrolbot.robot import Robot
 from patrolbot.state import RobotState
 from patrolbot.telemetry import adapters as ad
 from patrolbot.telemetry.bus import TelemetryBus
+from patrolbot.telemetry.cycle import CycleRecords
 
 from .deadline import CycleTiming, DeadlineMonitor
 from .laws import Law
@@ -219,6 +220,7 @@ class TrackingLoop:
         self._host_shift = 0.0  # robot time removed by resumes, also taken off host times for the monitor
         self._ramp: tuple[float, float] | None = None  # (reference t at the resume, ramp length s)
         self.predictor = Predictor(self.cfg.predict, self.cfg.predict_prior_s)
+        self._cycle_records: CycleRecords | None = None  # built on the first cycle with a bus
 
     # ---- the run ---------------------------------------------------------------------------
 
@@ -469,17 +471,29 @@ class TrackingLoop:
     def _publish(self, st: RobotState, r: RefSample, out: ControlOutput, pose: tuple[float, float, float],
                  truth: tuple[float, float, float, float, float] | None, timing: CycleTiming,
                  latency: float) -> None:
-        if self.bus is None:
+        bus = self.bus
+        if bus is None:
             return
         t_ns = self._stamp(st, r.t)
+        health = self.robot.health
+        if self._cycle_records is None:
+            self._cycle_records = CycleRecords(bus.robot_id)
+        recs = self._cycle_records.build(
+            t_ns, st, pose, self.cfg.pose_source, health, r, out, wheel_radius=self.wheel_radius,
+            period_s=timing.period_s, late=self.monitor.late, missed=self.monitor.missed,
+            sip_to_command_s=latency, truth=truth)
+        if recs is not None:
+            bus.write_many(recs)  # the cycle's records as one batch
+            return
+        # a NaN or infinity somewhere: the builders refuse (and count) just the payloads holding it
         items = ad.state_payloads(st, t_ns, self.cfg.pose_source, pose)
-        items += ad.link_payload(self.robot.health, t_ns)
+        items += ad.link_payload(health, t_ns)
         items += ad.control_payloads(
             t_ns, r, out, wheel_radius=self.wheel_radius, period_s=timing.period_s,
             late=self.monitor.late, missed=self.monitor.missed, sip_to_command_s=latency)
         if truth is not None:
             items += ad.truth_payload(t_ns, st.robot_time, (truth[0], truth[1], truth[2]), truth[3], truth[4])
-        ad.publish_all(self.bus, items, t_ns)
+        ad.publish_all(bus, items, t_ns)
 
     def _publish_info(self) -> None:
         info = self.robot.info

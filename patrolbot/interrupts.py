@@ -15,8 +15,7 @@ library user's own handlers are not affected.
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
+from types import TracebackType
 
 _depth = 0  # nesting of held() on the main thread
 _pending: BaseException | None = None
@@ -32,19 +31,31 @@ def raise_or_defer(exc: BaseException) -> None:
     raise exc
 
 
-@contextmanager
-def held() -> Iterator[None]:
-    """Run the block without a signal handler raising inside it (main thread; a no-op elsewhere,
-    where Python never runs signal handlers)."""
-    global _depth, _pending
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    _depth += 1
-    try:
-        yield
-    finally:
+class _Held:
+    """The context manager `held()` returns (a class, not a generator: the MCAP writer enters it
+    once per control cycle, and this costs a fraction of contextlib's)."""
+
+    __slots__ = ("_counted",)
+
+    def __enter__(self) -> None:
+        global _depth
+        # Python runs signal handlers only in the main thread: elsewhere there is nothing to hold.
+        self._counted = threading.current_thread() is threading.main_thread()
+        if self._counted:
+            _depth += 1
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        global _depth, _pending
+        if not self._counted:
+            return
         _depth -= 1
         if _depth == 0 and _pending is not None:
-            exc, _pending = _pending, None
-            raise exc
+            pending, _pending = _pending, None
+            raise pending
+
+
+def held() -> _Held:
+    """Run the block without a signal handler raising inside it (main thread; a no-op elsewhere,
+    where Python never runs signal handlers)."""
+    return _Held()

@@ -164,31 +164,32 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
 
 
 def test_a_signal_inside_the_writer_is_raised_after_the_record_is_written(tmp_path, monkeypatch):
-    """SIGTERM arriving while the mcap Writer is half-way through a message record (here: sent
-    just before its data is written) used to leave a finished file with a corrupt chunk ("corrupt
-    MCAP data", seen once in a full run). With the CLI's handler the Terminated is raised right
-    after the write, and every record, the interrupted one too, reads back. Another thread is
-    alive, as in any real run: the kernel may deliver the signal to it, so blocking the signal in
-    the main thread alone would not help."""
+    """SIGTERM arriving while the MCAP writer is half-way through a message record (here: sent
+    inside the writer's add_message, before the record's bytes are appended) used to leave a
+    finished file with a corrupt chunk ("corrupt MCAP data", seen once in a full run). With the
+    CLI's handler the Terminated is raised right after the write, and every record, the
+    interrupted one too, reads back. Another thread is alive, as in any real run: the kernel may
+    deliver the signal to it, so blocking the signal in the main thread alone would not help.
+    (Since issue 15 the writer is telemetry.mcap_writer, no longer the mcap package's Writer, so
+    the signal is sent from its add_message instead of the package's RecordBuilder.write.)"""
     import os
     import signal
     import threading
 
-    from mcap.data_stream import RecordBuilder
-
     import patrolbot.cli as cli
+    from patrolbot.telemetry.mcap_writer import McapWriter
 
-    original = RecordBuilder.write
+    original = McapWriter.add_message
     fired = []
 
-    def signal_then_write(self, data):
-        # the 6th message's body: its index entry and header are written, its data not yet
+    def signal_then_write(self, channel_id, log_time, data, *args, **kw):
+        # the 6th message: nothing of its record is in the chunk yet
         if b'"message":"5"' in data and not fired:
             fired.append(True)
             os.kill(os.getpid(), signal.SIGTERM)  # the handler would run at the next bytecode
-        return original(self, data)
+        return original(self, channel_id, log_time, data, *args, **kw)
 
-    monkeypatch.setattr(RecordBuilder, "write", signal_then_write)
+    monkeypatch.setattr(McapWriter, "add_message", signal_then_write)
     done = threading.Event()
     other = threading.Thread(target=done.wait, daemon=True)
     other.start()

@@ -139,6 +139,5 @@ def truth_payload(t_ns: int, sim_time_s: float, pose: tuple[float, float, float]
 
 
 def publish_all(bus: TelemetryBus, payloads: Payloads, t_ns: int) -> None:
-    """Publish each (stream, payload) with the same timestamp."""
-    for stream, payload in payloads:
-        bus.publish(stream, payload, t_ns)
+    """Publish each (stream, payload) with the same timestamp, as one batch."""
+    bus.publish_many(payloads, t_ns)

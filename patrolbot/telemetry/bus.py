@@ -1,4 +1,8 @@
-"""Fan-out of telemetry records to sinks (python-can's Notifier idea, synchronous)."""
+"""Fan-out of telemetry records to sinks (python-can's Notifier idea, synchronous).
+
+A control cycle's records go out as one batch (`publish_many`): a sink with `write_many(records)`
+gets the list in one call (one lock, one wake-up of a sink thread), any other sink one `write` per
+record."""
 
 from __future__ import annotations
 
@@ -6,7 +10,7 @@ import logging
 import time
 from typing import Any, Protocol
 
-from .records import Record, check_robot_id, make_record
+from .records import Record, check_robot_id, encode, new_record, schema_for_stream, topic
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +35,7 @@ class TelemetryBus:
         self.encode_errors = 0
         self._bad_streams: set[str] = set()
         self._closed = False
+        self._routes: dict[str, tuple[str, str]] = {}  # stream -> (topic, schema name)
 
     def add_sink(self, sink: Any) -> None:
         """Attach one more sink (e.g. a logger opened after the robot's identity is known)."""
@@ -41,16 +46,33 @@ class TelemetryBus:
 
         Returns the record, or None if the payload could not be encoded (NaN, non-JSON value).
         """
+        record = self._record(stream, payload, time.time_ns() if t_ns is None else t_ns)
+        if record is not None:
+            self.write(record)
+        return record
+
+    def publish_many(self, items: list[tuple[str, dict[str, Any]]], t_ns: int | None = None) -> list[Record]:
+        """Encode every (stream, payload) once, all stamped `t_ns`, and write them as one batch.
+
+        Returns the records written (a payload that cannot be encoded is counted and left out)."""
+        t = time.time_ns() if t_ns is None else t_ns
+        build = self._record
+        records = [r for r in (build(stream, payload, t) for stream, payload in items) if r is not None]
+        self.write_many(records)
+        return records
+
+    def _record(self, stream: str, payload: dict[str, Any], t_ns: int) -> Record | None:
         try:
-            record = make_record(self.robot_id, stream, payload, time.time_ns() if t_ns is None else t_ns)
+            route = self._routes.get(stream)
+            if route is None:
+                route = self._routes[stream] = (topic(self.robot_id, stream), schema_for_stream(stream))
+            return new_record(route[0], route[1], encode(payload), t_ns, t_ns)
         except (ValueError, TypeError) as exc:
             self.encode_errors += 1
             if stream not in self._bad_streams:
                 self._bad_streams.add(stream)
                 log.warning("telemetry %s not published: %s (further errors only counted)", stream, exc)
             return None
-        self.write(record)
-        return record
 
     def write(self, record: Record) -> None:
         """Fan an already built record out (isolating each sink)."""
@@ -61,11 +83,33 @@ class TelemetryBus:
             try:
                 sink.write(record)
             except Exception as exc:  # isolate: telemetry never breaks the control loop
-                self.failures[i] = self.failures.get(i, 0) + 1
-                if i not in self._warned:
-                    self._warned.add(i)
-                    log.warning("telemetry sink %s failed (%s); further failures are only counted",
-                                type(sink).__name__, exc)
+                self._failed(i, sink, exc)
+
+    def write_many(self, records: list[Record]) -> None:
+        """Fan already built records out, in order, as one batch per sink (isolating each sink)."""
+        if self._closed or not records:
+            return
+        self.published += len(records)
+        for i, sink in enumerate(self.sinks):
+            many = getattr(sink, "write_many", None)
+            if many is not None:
+                try:
+                    many(records)
+                except Exception as exc:  # the batch counts as failed writes, as one write each would
+                    self._failed(i, sink, exc, len(records))
+                continue
+            for record in records:
+                try:
+                    sink.write(record)
+                except Exception as exc:
+                    self._failed(i, sink, exc)
+
+    def _failed(self, i: int, sink: Any, exc: Exception, n: int = 1) -> None:
+        self.failures[i] = self.failures.get(i, 0) + n
+        if i not in self._warned:
+            self._warned.add(i)
+            log.warning("telemetry sink %s failed (%s); further failures are only counted",
+                        type(sink).__name__, exc)
 
     @property
     def failed_writes(self) -> int:

@@ -19,18 +19,19 @@ from typing import Any
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.well_known import MessageEncoding, SchemaEncoding
-from mcap.writer import CompressionType, Writer
 
 from ..errors import IOFailure
 from ..interrupts import held
 from .mcap_format import ACTIVE_SUFFIX, CHUNK_LIMIT, LIBRARY
+from .mcap_writer import MESSAGE_OVERHEAD, McapWriter
 from .records import Record
 from .recover import scan
 from .schemas import SCHEMA_NAMES, schema_bytes
 
 log = logging.getLogger(__name__)
 
-MESSAGE_OVERHEAD = 31  # opcode + length + channel id + sequence + two timestamps
+__all__ = ["MESSAGE_OVERHEAD", "LogInfo", "LogMessage", "McapLogger", "final_path", "is_finished", "iter_log",
+           "log_info", "read_log"]
 MEDIA_TYPES = {".yaml": "application/yaml", ".yml": "application/yaml", ".json": "application/json",
                ".json5": "application/json5"}
 
@@ -50,10 +51,11 @@ def _stringify(data: dict[str, Any]) -> dict[str, str]:
 class McapLogger:
     """A telemetry sink writing every record to an MCAP file (thread-safe, idempotent close).
 
-    Every call into the mcap Writer runs in `interrupts.held()`: a SIGINT/SIGTERM that the CLI
-    turns into an exception is raised after the record, not half-way through it (the chunk's
-    message index would point at a half-written record, and the file finished on the way out
-    would read as corrupt)."""
+    Every call into the writer (telemetry.mcap_writer) runs in `interrupts.held()`: a
+    SIGINT/SIGTERM that the CLI turns into an exception is raised after the record, not half-way
+    through it (the chunk's message index would point at a half-written record, and the file
+    finished on the way out would read as corrupt). `write_many` adds a cycle's records under one
+    lock and one held() section."""
 
     def __init__(self, path: str | os.PathLike[str], metadata: dict[str, dict[str, Any]] | None = None,
                  attachments: list[str | os.PathLike[str]] | None = None, *,
@@ -72,14 +74,13 @@ class McapLogger:
         self._closed = False
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        self._pending = 0  # uncompressed bytes in the open chunk
         self._last_flush = time.monotonic_ns()
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = open(self.active_path, "wb")  # noqa: SIM115 - closed in close()
         except OSError as exc:
             raise IOFailure(f"{self.active_path}: cannot create log file ({exc.strerror})") from None
-        self._writer = Writer(self._file, chunk_size=chunk_limit, compression=CompressionType.ZSTD)
+        self._writer = McapWriter(self._file, chunk_size=chunk_limit, compression="zstd")
         self._writer.start(profile="", library=LIBRARY)
         for name, data in (metadata or {}).items():
             self.add_metadata(name, data)
@@ -94,10 +95,8 @@ class McapLogger:
                 data = schema_bytes(record.schema_name) if record.schema_name in SCHEMA_NAMES else b""
                 sid = self._writer.register_schema(record.schema_name, SchemaEncoding.JSONSchema, data)
                 self._schemas[record.schema_name] = sid
-                self._pending += len(data) + len(record.schema_name) + 32
             cid = self._writer.register_channel(record.topic, MessageEncoding.JSON, sid)
             self._channels[record.topic] = cid
-            self._pending += len(record.topic) + 32
         return cid
 
     def write(self, record: Record) -> None:
@@ -105,23 +104,40 @@ class McapLogger:
         with held(), self._lock:
             if self._closed:
                 return
-            size = len(record.data) + MESSAGE_OVERHEAD
-            # close the chunk *before* it would pass the limit (the Writer itself closes it after)
-            if self._pending and self._pending + size + 256 > self.chunk_limit:
-                self._flush_chunk()
+            self._add(record)
+            self._maybe_flush()
+
+    def write_many(self, records: list[Record]) -> None:
+        """Add the records of one cycle, in order."""
+        with held(), self._lock:
+            if self._closed:
+                return
+            channels = self._channels
+            cids = [channels.get(r.topic) or self._channel(r) for r in records]
+            before = self._writer.message_count
+            try:
+                self._writer.add_records(records, cids, self.messages)
+            finally:
+                self.messages += self._writer.message_count - before
+            self._maybe_flush()
+
+    def _add(self, record: Record) -> None:
+        cid = self._channels.get(record.topic)
+        if cid is None:
             cid = self._channel(record)
-            self._writer.add_message(cid, record.log_time_ns, record.data, record.publish_time_ns,
-                                     sequence=self.messages & 0xFFFFFFFF)
-            self.messages += 1
-            self._pending += size
-            if self.flush_interval_ns is not None and time.monotonic_ns() - self._last_flush > \
-                    self.flush_interval_ns:
-                self._flush_chunk()
+        self._writer.add_message(cid, record.log_time_ns, record.data, record.publish_time_ns,
+                                 self.messages & 0xFFFFFFFF)
+        self.messages += 1
+
+    def _maybe_flush(self) -> None:
+        if self.flush_interval_ns is not None and time.monotonic_ns() - self._last_flush > \
+                self.flush_interval_ns and self._writer.open_chunk_bytes:
+            self._flush_chunk()
 
     def _flush_chunk(self) -> None:
+        before = self._writer.chunk_count
         self._writer.flush()
-        self.chunks += 1
-        self._pending = 0
+        self.chunks += self._writer.chunk_count - before
         self._last_flush = time.monotonic_ns()
 
     def add_metadata(self, name: str, data: dict[str, Any]) -> None:

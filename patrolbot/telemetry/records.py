@@ -2,16 +2,24 @@
 
 Builders take plain values (floats, ints, dicts) and return payload dicts; `make_record` turns a
 payload into the bytes that every sink writes. Units are SI (m, rad, s, m/s, rad/s, V).
+
+The bytes are compact JSON from orjson (about ten times the standard library's speed on these
+payloads: patrolbot bench codec); what orjson does not take (int keys, ints past 64 bits, numpy
+scalars) goes through the standard encoder. Either way NaN and infinities are refused, as JSON
+has no spelling for them (orjson alone would write null).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
 import time
 from dataclasses import dataclass
 from typing import Any
+
+import orjson
 
 ROOT = "patrolbot"
 ROBOT_ID_RE = re.compile(r"^[a-z0-9_-]+$")
@@ -59,7 +67,22 @@ class Record:
 
     def payload(self) -> Any:
         """The decoded JSON payload (for tests and tools; sinks use `data`)."""
-        return json.loads(self.data)
+        return orjson.loads(self.data)
+
+
+# Record's frozen __init__ stores each field through object.__setattr__; the hot path (a dozen
+# records per control cycle) builds a twin with the same slots and re-classes it (same object).
+_RecordSlots = dataclasses.make_dataclass(
+    "_RecordSlots", [f.name for f in dataclasses.fields(Record)], slots=True, eq=False, repr=False,
+    match_args=False)
+assert _RecordSlots.__slots__ == Record.__slots__  # type: ignore[attr-defined]
+
+
+def new_record(topic: str, schema_name: str, data: bytes, log_time_ns: int, publish_time_ns: int) -> Record:
+    """Record(topic, schema_name, data, log_time_ns, publish_time_ns), built faster."""
+    r = _RecordSlots(topic, schema_name, data, log_time_ns, publish_time_ns)
+    r.__class__ = Record
+    return r
 
 
 def check_robot_id(robot_id: str) -> str:
@@ -91,8 +114,26 @@ def is_command_topic(topic_name: str) -> bool:
 
 
 def encode(payload: dict[str, Any]) -> bytes:
-    """Compact JSON bytes (NaN/inf are refused: they are not JSON)."""
-    return _DUMPS(payload).encode()
+    """Compact JSON bytes (NaN/inf are refused with a ValueError: they are not JSON)."""
+    try:
+        data = orjson.dumps(payload)
+    except TypeError:  # (orjson.JSONEncodeError) a value orjson does not take: the standard rules
+        return _DUMPS(payload).encode()
+    if b"null" in data and _non_finite(payload):  # orjson writes NaN and infinities as null
+        raise ValueError("Out of range float values are not JSON compliant")
+    return data
+
+
+def _non_finite(obj: Any) -> bool:
+    """True if a float in `obj` (dicts, lists, tuples, nested) is NaN or infinite."""
+    t = type(obj)
+    if t is float:
+        return not math.isfinite(obj)
+    if t is dict:
+        return any(_non_finite(v) for v in obj.values() if type(v) is not int and type(v) is not str)
+    if t is list or t is tuple:
+        return any(_non_finite(v) for v in obj)
+    return False
 
 
 def make_record(robot_id: str, stream: str, payload: dict[str, Any], t_ns: int | None = None,

@@ -20,12 +20,13 @@ pose fragments, so re-sending a long path costs a join, not an encode.
 
 from __future__ import annotations
 
-import json
 import math
 import threading
 from collections import deque
 from collections.abc import Callable
 from typing import Any
+
+import orjson
 
 from . import records as rec
 from .records import Record
@@ -123,8 +124,10 @@ class VizTracker:
 
     def __init__(self, emit: Callable[[Record], None], robot_id: str, *, period_s: float = VIZ_PERIOD_S,
                  body: tuple[float, float, float] = rec.ROBOT_BODY_M,
-                 max_poses: int = PATH_MAX_POSES) -> None:
+                 max_poses: int = PATH_MAX_POSES,
+                 emit_many: Callable[[list[Record]], None] | None = None) -> None:
         self.emit = emit
+        self.emit_many = emit_many  # what write_many hands its records to (default: emit, one by one)
         self.robot_id = rec.check_robot_id(robot_id)
         self.period_ns = int(period_s * 1e9)
         self.body = body
@@ -133,6 +136,7 @@ class VizTracker:
         self.run: _Run | None = None
         self.emitted = 0
         self._prefix = rec.topic(robot_id, "")
+        self._watched = {rec.topic(robot_id, s): s for s in ("state/odom", "control/reference", "sim/truth")}
         self._last_tick: int | None = None
         self._last_t_ns = 0
         self._seen_state = False
@@ -161,13 +165,28 @@ class VizTracker:
     # ---- the sink --------------------------------------------------------------------------------
 
     def write(self, record: Record) -> None:
-        topic = record.topic
-        if not topic.startswith(self._prefix):
+        self._send(self._derive(record))
+
+    def write_many(self, records: list[Record]) -> None:
+        """The records of one cycle: the scene records they give go out as one batch."""
+        out: list[Record] = []
+        watched = self._watched
+        for record in records:
+            if record.topic in watched:
+                out += self._derive(record)
+        if not out:
             return
-        stream = topic[len(self._prefix):]
-        if stream.startswith(OWN_STREAMS) or stream not in ("state/odom", "control/reference", "sim/truth"):
-            return
-        p = json.loads(record.data)
+        if self.emit_many is not None:
+            self.emit_many(out)
+            self.emitted += len(out)
+        else:
+            self._send(out)
+
+    def _derive(self, record: Record) -> list[Record]:
+        stream = self._watched.get(record.topic)  # (never one of OWN_STREAMS)
+        if stream is None:
+            return []
+        p = orjson.loads(record.data)
         t_ns = record.log_time_ns
         out: list[Record] = []
         with self._lock:
@@ -193,7 +212,7 @@ class VizTracker:
             if self._last_tick is None or t_ns - self._last_tick >= self.period_ns:
                 self._last_tick = t_ns
                 out += self._periodic(t_ns, self.run)
-        self._send(out)
+        return out
 
     def close(self) -> None:
         pass
@@ -230,7 +249,7 @@ class VizTracker:
 
 def attach_viz(bus: Any, **kwargs: Any) -> VizTracker:
     """Add a VizTracker to `bus` (a TelemetryBus) that writes the scene back into it."""
-    tracker = VizTracker(bus.write, bus.robot_id, **kwargs)
+    tracker = VizTracker(bus.write, bus.robot_id, emit_many=getattr(bus, "write_many", None), **kwargs)
     bus.add_sink(tracker)
     return tracker
 

@@ -1,7 +1,8 @@
 """Zenoh publisher sink: declared publishers, a liveliness token and the state/info queryable.
 
 `write()` only appends to a bounded queue (drop-oldest, counted); a background thread does the
-puts, so a dead router or a slow network costs the caller nothing.
+puts, so a dead router or a slow network costs the caller nothing. `write_many()` queues a
+cycle's records at once and wakes that thread once; it takes everything queued per wake-up.
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ class ZenohSink:
         self.enabled = False
         self._owns_session = session is None
         self._queue: collections.deque[Record] = collections.deque()
+        self._inflight = 0  # records taken off the queue, not put yet
         self._maxlen = max(1, queue_size)
         self._cond = threading.Condition()
         self._stop = False
@@ -92,6 +94,27 @@ class ZenohSink:
             self._queue.append(record)
             self._cond.notify_all()
 
+    def write_many(self, records: list[Record]) -> None:
+        """Queue the records of one cycle, in order (one wake-up of the publishing thread)."""
+        if not self.enabled:
+            return
+        info = self.info_key
+        for record in records:
+            if record.topic == info:
+                self._latest_info = record
+        with self._cond:
+            queue = self._queue
+            for record in records:
+                if self.block:
+                    while len(queue) >= self._maxlen and not self._stop:
+                        self._cond.notify_all()
+                        self._cond.wait(0.1)
+                elif len(queue) >= self._maxlen:
+                    queue.popleft()
+                    self.dropped += 1
+                queue.append(record)
+            self._cond.notify_all()
+
     # -- background thread ----------------------------------------------------------------------
     def _publisher(self, record: Record) -> Any:
         pub = self._publishers.get(record.topic)
@@ -113,15 +136,21 @@ class ZenohSink:
                     self._cond.wait()
                 if not self._queue:
                     return  # stopped and drained
-                record = self._queue.popleft()
+                batch = list(self._queue)  # everything queued: a cycle's records per wake-up
+                self._queue.clear()
+                self._inflight = len(batch)
                 self._cond.notify_all()
-            try:
-                self._publisher(record).put(record.data)
-                self.sent += 1
-            except Exception as exc:  # a put failure must not kill the thread
-                self.errors += 1
-                if self.errors == 1:
-                    log.warning("zenoh put on %s failed: %s", record.topic, exc)
+            for record in batch:
+                try:
+                    self._publisher(record).put(record.data)
+                    self.sent += 1
+                except Exception as exc:  # a put failure must not kill the thread
+                    self.errors += 1
+                    if self.errors == 1:
+                        log.warning("zenoh put on %s failed: %s", record.topic, exc)
+            with self._cond:
+                self._inflight = 0
+                self._cond.notify_all()
 
     def _on_info_query(self, query: zenoh.Query) -> None:
         rec = self._latest_info
@@ -134,7 +163,8 @@ class ZenohSink:
     def flush(self, timeout: float = 2.0) -> bool:
         """Wait until the queue is empty (True) or `timeout` passes (False)."""
         with self._cond:
-            return self._cond.wait_for(lambda: not self._queue or not self.enabled, timeout)
+            return self._cond.wait_for(lambda: (not self._queue and not self._inflight) or not self.enabled,
+                                       timeout)
 
     def close(self, timeout: float = 1.0) -> None:
         """Publish what is queued (bounded by `timeout`), drop the token and close the session."""
