@@ -44,6 +44,8 @@ class PlantState:
 class Plant:
     """Rigid differential-drive body (7), two PI-driven wheels, truth and odometry kept apart."""
 
+    driving_fast_path = True  # False: always the general loop (tests compare the two)
+
     def __init__(self, params: RobotParams, scenario: Scenario | None = None, seed: int = 0):
         self.params = params
         self.scenario = sc = scenario or Scenario()
@@ -196,6 +198,14 @@ class Plant:
         kp, ki, lim = self.kp, self.ki, self.torque_limit
         r_nom, l_nom = self.r_nom, self.l_nom
         rl, rr, lt = self.r_left, self.r_right, self.l_true
+        blocked = self._stall_window()
+        t_end = self.t + n * h
+        if (self.driving_fast_path and self.motors_enabled and not self.halted and not self.estop_dec
+                and self.trans_mode == TRANS_VEL
+                and self.rot_mode == ROT_VEL and not varies and not pushes and not slip_sigma
+                and (blocked is None or blocked[1] <= self.t or blocked[0] >= t_end)):
+            self._run_driving(n)
+            return
         fw = self.params.firmware
         top_dec_v = fw.trans_accel_top_mm_s2 / 1000.0
         top_dec_w = math.radians(fw.rot_accel_top_deg_s2)
@@ -220,7 +230,6 @@ class Plant:
         vt = wt = 0.0
         acc_v, dec_v, acc_w, dec_w = self.acc_v, self.dec_v, self.acc_w, self.dec_w
         two_l_nom, two_lt = 2.0 * l_nom, 2.0 * lt
-        blocked = self._stall_window()
 
         for _ in range(n):
             if varies:
@@ -411,6 +420,140 @@ class Plant:
         self.slip_left, self.slip_right = nl, nr
         self._slip_next = slip_next
         self.estop_dec = estop
+
+    def _run_driving(self, n: int) -> None:
+        """`_run` for the common case, written out without its other branches: motors on, velocity
+        mode on both channels, no e-stop ramp, watchdog, slip, push, stall window or time-varying
+        uncertainty in these steps. The same operations in the same order as the general loop, so
+        the same numbers to the last bit (tests/test_plant.py compares the two); a third faster."""
+        h = self.dt
+        sc = self.scenario
+        coul = sc.friction.coulomb_nm
+        visc = sc.friction.viscous_nm_s
+        stall_t, stall_e = sc.drive.stall_time_s, sc.drive.stall_error_rad_s
+        kp, ki, lim = self.kp, self.ki, self.torque_limit
+        r_nom, l_nom = self.r_nom, self.l_nom
+        rl, rr, lt = self.r_left, self.r_right, self.l_true
+        t = self.t
+        x, y, th = self.x, self.y, self.th
+        ox, oy, oth, os_ = self.ox, self.oy, self.oth, self.os
+        encl, encr = self.enc_left, self.enc_right
+        v, w = self.v, self.w
+        sp_v, sp_w = self.sp_v, self.sp_w
+        il, ir = self.int_left, self.int_right
+        satl, satr = self.sat_time_left, self.sat_time_right
+        alpha, beta = self._alpha, self._beta
+        tv, tw = self.target_v, self.target_w
+        tql = tqr = 0.0
+        vt = wt = 0.0
+        acc_v, dec_v, acc_w, dec_w = self.acc_v, self.dec_v, self.acc_w, self.dec_w
+        two_l_nom, two_lt = 2.0 * l_nom, 2.0 * lt
+        inv_m = alpha * r_nom
+        inv_i = beta * r_nom / l_nom
+        cos, sin = math.cos, math.sin
+
+        for _ in range(n):
+            wl = (v - lt * w) / rl
+            wr = (v + lt * w) / rr
+            if sp_v < tv:
+                sp_v += (acc_v if sp_v >= 0.0 else dec_v) * h
+                if sp_v > tv:
+                    sp_v = tv
+            elif sp_v > tv:
+                sp_v -= (dec_v if sp_v > 0.0 else acc_v) * h
+                if sp_v < tv:
+                    sp_v = tv
+            if sp_w < tw:
+                sp_w += (acc_w if sp_w >= 0.0 else dec_w) * h
+                if sp_w > tw:
+                    sp_w = tw
+            elif sp_w > tw:
+                sp_w -= (dec_w if sp_w > 0.0 else acc_w) * h
+                if sp_w < tw:
+                    sp_w = tw
+            el = (sp_v - l_nom * sp_w) / r_nom - wl
+            er = (sp_v + l_nom * sp_w) / r_nom - wr
+            nil = il + el * h
+            tql = kp * el + ki * nil
+            if tql > lim:
+                tql = lim
+                if el > 0.0:
+                    nil = il
+                satl = satl + h if abs(el) > stall_e else 0.0
+            elif tql < -lim:
+                tql = -lim
+                if el < 0.0:
+                    nil = il
+                satl = satl + h if abs(el) > stall_e else 0.0
+            else:
+                satl = 0.0
+            il = nil
+            nir = ir + er * h
+            tqr = kp * er + ki * nir
+            if tqr > lim:
+                tqr = lim
+                if er > 0.0:
+                    nir = ir
+                satr = satr + h if abs(er) > stall_e else 0.0
+            elif tqr < -lim:
+                tqr = -lim
+                if er < 0.0:
+                    nir = ir
+                satr = satr + h if abs(er) > stall_e else 0.0
+            else:
+                satr = 0.0
+            ir = nir
+
+            fl, fr = tql, tqr
+            if visc:
+                fl -= visc * wl
+                fr -= visc * wr
+            if coul:
+                fl -= coul * max(-1.0, min(1.0, wl * _COULOMB_SLOPE))
+                fr -= coul * max(-1.0, min(1.0, wr * _COULOMB_SLOPE))
+            fl /= rl
+            fr /= rr
+
+            dl = wl * rl
+            dr = wr * rr
+            el_m = wl * r_nom * h
+            er_m = wr * r_nom * h
+            encl += el_m
+            encr += er_m
+            ds = 0.5 * (el_m + er_m)
+            dth = (er_m - el_m) / two_l_nom
+            mid = oth + 0.5 * dth
+            ox += ds * cos(mid)
+            oy += ds * sin(mid)
+            oth += dth
+            os_ += ds
+            vt = 0.5 * (dl + dr)
+            wt = (dr - dl) / two_lt
+            mid = th + 0.5 * wt * h
+            x += vt * cos(mid) * h
+            y += vt * sin(mid) * h
+            th += wt * h
+
+            v += (fl + fr) * inv_m * h
+            w += lt * (fr - fl) * inv_i * h
+            t += h
+
+        if (abs(v) < _REST and abs(w) < _REST and sp_v == 0.0 and sp_w == 0.0 and tv == 0.0
+                and tw == 0.0):
+            v = w = 0.0
+            il = ir = 0.0
+
+        self.t = t
+        self.x, self.y, self.th = x, y, th
+        self.ox, self.oy, self.oth, self.os = ox, oy, oth, os_
+        self.enc_left, self.enc_right = encl, encr
+        self.v, self.w = v, w
+        self.truth_v, self.truth_w = vt, wt
+        self.sp_v, self.sp_w = sp_v, sp_w
+        self.int_left, self.int_right = il, ir
+        self.tq_left, self.tq_right = tql, tqr
+        self.sat_time_left, self.sat_time_right = satl, satr
+        self.stall_left, self.stall_right = satl > stall_t, satr > stall_t
 
     # ---------------------------------------------------- firmware-facing setters
     def set_velocity(self, v: float | None = None, w: float | None = None) -> None:

@@ -253,3 +253,32 @@ def test_one_cycle_is_cheap(params):
     per_cycle = (time.perf_counter() - t0) / n
     # ~0.1 ms on a quiet machine; generous bound so a loaded CI box does not flake
     assert per_cycle < 1e-3
+
+
+@pytest.mark.parametrize("scenario", [
+    Scenario(),
+    Scenario(friction=Friction(coulomb_nm=0.8, viscous_nm_s=0.05)),
+    Scenario(geometry=Geometry(left_radius_pct=1.0, right_radius_pct=-0.5, track_pct=2.0)),
+    Scenario(uncertainty=Uncertainty(delta_mass_kg=Profile(value=10.0), inertia_scales_with_mass=True,
+                                     allow_out_of_bounds=True)),
+])
+def test_the_driving_loop_gives_the_general_loops_numbers_to_the_last_bit(params, scenario):
+    """Plant._run_driving (the common case, fewer branches) against the general loop: a drive with
+    speed changes, turns, a hard stop and torque saturation, state compared exactly after each cycle."""
+    fast, general = driving(params, scenario), driving(params, scenario)
+    general.driving_fast_path = False
+    for p in (fast, general):  # steep ramps, so that the wheel torques reach their limit
+        p.acc_v = p.dec_v = 8.0
+        p.acc_w = p.dec_w = 30.0
+    saturated = False
+    plan = [(0.3, 0.0)] * 20 + [(0.6, 0.8)] * 15 + [(-0.2, -1.5)] * 10 + [(2.0, 3.0)] * 10 + [(0.0, 0.0)] * 30
+    for v, w in plan:
+        for p in (fast, general):
+            p.set_velocity(v, w)
+            p.advance(0.1)
+        skip = ("_rng_slip", "scenario", "params", "driving_fast_path")
+        diff = {k: (a, vars(general)[k]) for k, a in vars(fast).items()
+                if k not in skip and a != vars(general)[k]}
+        assert not diff
+        saturated = saturated or fast.tq_left in (15.0, -15.0) or fast.tq_right in (15.0, -15.0)
+    assert fast.x != 0.0 and fast.v == fast.w == 0.0 and saturated  # it drove, stopped, hit the limit
