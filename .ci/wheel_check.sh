@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # CI job "the installed copy is the product": build a wheel, install it (not editable, no extras)
 # into a fresh venv, and from a folder outside the checkout run `patrolbot demo`, `patrolbot info
-# sim://` and `patrolbot serve sim://` until it is ready on Zenoh (.ci/serve_ready.py). Every
-# Zenoh endpoint is an explicit free loopback port (never the default 7447), multicast off.
+# sim://` and `patrolbot serve sim://` until it is ready on Zenoh (.ci/serve_ready.py); then follow
+# docs/robot-pc.md step by step with that wheel (.ci/robot_pc_check.py: every command block of the
+# page, in a sandbox root, the robot emulated on a pty, the systemd unit run as systemd runs it);
+# then install it again with every extra (plots, foxglove, ros2, dask) in a second venv and use each.
+# Every Zenoh endpoint is an explicit free loopback port (never the default 7447), multicast off.
 #
 #   bash .ci/wheel_check.sh            # from anywhere; exits non-zero on the first failure
 set -euo pipefail
@@ -34,6 +37,7 @@ wheel=$(ls "$work"/dist/patrolbot-*.whl)
 import sys, zipfile
 names = zipfile.ZipFile(sys.argv[1]).namelist()
 need = ["patrolbot/py.typed", "patrolbot/_configs/robots/patrolbot.yaml", "patrolbot/_configs/zenoh/default.yaml",
+        "patrolbot/_configs/serve/example.yaml",
         "patrolbot/_configs/zenoh/secured.json5", "patrolbot/_configs/zenoh/users.txt",
         "patrolbot/_configs/systemd/patrolbot.service", "patrolbot/_configs/trajectories/fig5.yaml",
         "patrolbot/_configs/sim/nominal.yaml", "patrolbot/_configs/controllers/smc.yaml",
@@ -64,5 +68,46 @@ ls patrolbot-demo-*/case-a.mcap >/dev/null
 
 step "patrolbot serve sim:// (ready on Zenoh, SIGTERM, exit 0)"
 python "$repo/.ci/serve_ready.py"
+
+step "docs/robot-pc.md, step by step, on this wheel"
+python3 "$repo/.ci/robot_pc_check.py" --wheel "$wheel" --emulator "$work/venv/bin/patrolbot" \
+    --work "$work/robot-pc" >"$work/robot-pc.log" 2>&1 || { cat "$work/robot-pc.log"; exit 1; }
+tail -1 "$work/robot-pc.log"
+
+step "the extras on this wheel: plots, foxglove, ros2, dask (a second fresh venv)"
+python3 -m venv "$work/venv-extras"
+"$work/venv-extras/bin/python" -m pip install -q --upgrade pip >/dev/null 2>&1
+"$work/venv-extras/bin/pip" install -q "$wheel[plots,foxglove,ros2,dask]" >"$work/extras-install.log" 2>&1 \
+    || { cat "$work/extras-install.log"; exit 1; }
+mkdir "$work/extras" && (
+    cd "$work/extras"
+    export PATH="$work/venv-extras/bin:$PATH"
+    patrolbot foxglove-layout --out layout.json
+    python -c 'import json; json.load(open("layout.json"))'
+    mkdir logs
+    # a lockstep run with the live view and the ROS 2 node on an explicit loopback Zenoh port,
+    # its JSON and ROS 2 logs, then the report's figures from the JSON log
+    patrolbot run sim:// --trajectory circle --foxglove 0 --ros2 --log-format both --log logs/ \
+        --zenoh-listen "tcp/127.0.0.1:$(free_port)" --json > run.json
+    python -c 'import json; r = json.load(open("run.json")); assert not r["aborted"], r["reason"]; print("run:", r["cycles"], "cycles, max|xe|", r["metrics"]["max_xe_m"])'
+    json_log=$(ls logs/*.mcap | grep -v ros2 | head -1)
+    ros_log=$(ls logs/*ros2*.mcap | head -1)
+    patrolbot report "$json_log" --out figs
+    ls figs/*.png >/dev/null
+    python - "$ros_log" <<'PY'
+import sys
+from mcap.reader import make_reader
+with open(sys.argv[1], "rb") as f:
+    r = make_reader(f)
+    summary = r.get_summary()
+    enc = {s.encoding for s in summary.schemas.values()}
+    n = sum(summary.statistics.channel_message_counts.values())
+assert enc == {"ros2msg"}, enc
+print(f"ros2 log: {n} messages, schemas {sorted(enc)}")
+PY
+    patrolbot sweep --param d_alpha=-0.033,0.033 --param d_beta=-0.12,0.12 --scenario nominal --workers 2 \
+        --out sweep --no-progress --json | tail -1 | python -c 'import json, sys; s = json.load(sys.stdin)["summary"]; assert s["runs"] == 4 and not s["aborted"], s; print("sweep:", s["runs"], "runs, worst", round(s["worst_fraction_of_bar"], 3), "of the bar")'
+    ls sweep/heatmap_*.png  # the plots extra draws the worst figure over the swept pair
+)
 
 step "ok"
