@@ -43,6 +43,12 @@ class RobotOptions:
     # at once: None = skip those pauses when lockstep is asked for over a byte stream (TCP,
     # sim://), keep them on serial lines; True/False = always/never. An explicit `timing` wins.
     fast_handshake: bool | None = None
+    # Lockstep: after sending a step, poll the link this long (s) without sleeping before blocking
+    # for the answer. The emulator in its own process answers within a few hundred microseconds, and
+    # on a machine whose idle CPUs halt, a sleeping thread costs a wake-up each cycle (docs/
+    # benchmarks.md: twice the speed). None = 2 ms over TCP to another process, 0 for sim:// (its
+    # emulator thread needs our GIL) and serial lines; 0 = never.
+    lockstep_spin_s: float | None = None
     queue_size: int = 1000  # states kept for a slow reader before the oldest is dropped
     robot_id: str | None = None  # default: the CONFIG serial (else SYNC2 name), lower-cased
     transport_options: Mapping[str, object] = field(default_factory=dict)  # for the endpoint's scheme
@@ -58,5 +64,8 @@ class RobotOptions:
                 raise ConfigError(f"{name} must be a positive number of seconds, got {v!r}")
         if self.max_reconnect_attempts < 0:
             raise ConfigError(f"max_reconnect_attempts must be >= 0, got {self.max_reconnect_attempts}")
+        v = self.lockstep_spin_s
+        if v is not None and not (isinstance(v, int | float) and math.isfinite(v) and 0 <= v <= 1):
+            raise ConfigError(f"lockstep_spin_s must be 0..1 s or None, got {v!r}")
         if self.queue_size < 1:
             raise ConfigError(f"queue_size must be >= 1, got {self.queue_size}")

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import select
 import selectors
 import socket
@@ -55,6 +56,7 @@ POLL_S = 0.01  # how often close() looks at a link that is shutting down
 # steps, keep-alive, SIP timeout, re-step) or of the pairer, or until bytes or a wake-up arrive: a
 # connected robot costs one wake-up per SIP (patrolbot bench cycle). MAX_WAIT_S bounds any sleep.
 MAX_WAIT_S = 1.0
+LOCKSTEP_SPIN_S = 0.002  # RobotOptions.lockstep_spin_s's default over TCP
 MOVE_LIMIT_MM = 5000  # ARIA advises keeping MOVE within (-5000, 5000] (spec 6.5)
 HANDSHAKE_REOPENS = 3  # TCP reconnects inside one handshake after a stale-session CLOSE
 
@@ -130,6 +132,10 @@ class Robot:
             fast = bool(self._want_lockstep) and not self.endpoint.serial
         if fast and opts.timing is None:
             self._timing = replace(self._timing, sync_step_pause_s=0.0, open_delay_s=0.0)
+        spin = opts.lockstep_spin_s
+        if spin is None:
+            spin = 0.0 if self.endpoint.serial or self.endpoint.in_process else LOCKSTEP_SPIN_S
+        self._spin_s = float(spin)
 
         self._lock = threading.RLock()
         self._cond = threading.Condition(self._lock)
@@ -307,7 +313,7 @@ class Robot:
                 tr = self._transport
                 assert tr is not None
                 wait = min(left, self._io_timeout(now))  # session timers, a SIP waiting for companions
-            ready = _readable(tr, wait)  # outside the lock: commands from other threads go on
+            ready = _readable(tr, wait, self._spin_s)  # outside the lock: commands from other threads go on
             with self._cond:
                 if self._transport is tr and self._caller_pumps():
                     self._pump(tr, ready, time.monotonic())
@@ -886,11 +892,23 @@ class Robot:
             tr.close()
 
 
-def _readable(tr: Transport, timeout: float) -> bool:
-    """Wait up to `timeout` s for the link to have bytes (or EOF) to read."""
+def _readable(tr: Transport, timeout: float, spin_s: float = 0.0) -> bool:
+    """Wait up to `timeout` s for the link to have bytes (or EOF) to read; the first `spin_s` of
+    it polling without sleeping (lockstep: the answer is due within microseconds)."""
     try:
         poller = select.poll()
         poller.register(tr.fileno(), select.POLLIN)
+        if spin_s > 0.0:
+            poll, mono, yield_ = poller.poll, time.monotonic, os.sched_yield
+            start = mono()
+            end = start + min(spin_s, timeout)
+            while True:
+                if poll(0):
+                    return True
+                if mono() >= end:
+                    break
+                yield_()  # a runnable thread or process on this CPU goes first
+            timeout = max(0.0, start + timeout - mono())
         return bool(poller.poll(timeout * 1000.0))
     except (LinkError, ValueError, OSError):
         return True  # closed under us: the read reports it

@@ -28,6 +28,11 @@ RECV_SIZE = 65536
 # stray FA FB FF on a quiet line cannot hold back the next good packet.
 INTER_BYTE_TIMEOUT_S = 0.1
 MAX_SELECT_S = 0.05
+# Lockstep, the emulator alone in its process: after answering a step, poll the socket without
+# sleeping for up to this long before blocking in epoll. A client steps again within a few hundred
+# microseconds; on a virtual machine whose idle CPUs halt (no guest halt-polling), a sleeping
+# thread costs both sides a wake-up (an inter-processor interrupt) every cycle (docs/benchmarks.md).
+LOCKSTEP_SPIN_S = 0.002
 EPOLL_RES_S = 0.001  # the selector's timeout resolution
 # Bytes we keep for a client that does not read: beyond this, the oldest are discarded (a
 # serial line would have sent them into the void; the client resynchronises on FA FB).
@@ -422,9 +427,12 @@ class PtyEndpoint(Endpoint):
 class RobotThread(threading.Thread):
     """Runs one endpoint + emulator: select on I/O, poll the emulator when its timer is due."""
 
-    def __init__(self, endpoint: Endpoint) -> None:
+    def __init__(self, endpoint: Endpoint, spin_s: float = 0.0) -> None:
         super().__init__(name=f"emu-{endpoint.emu.robot_id}", daemon=True)
         self.endpoint = endpoint
+        # > 0: in lockstep, wait for the client's next step by polling this long before sleeping.
+        # Only for a thread that has its process to itself (it holds the GIL while it polls).
+        self.spin_s = spin_s
         self._halt = threading.Event()
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
@@ -456,7 +464,12 @@ class RobotThread(threading.Thread):
                     timeout = 0.0
                 elif timeout < MAX_SELECT_S:
                     timeout -= EPOLL_RES_S
-                for key, mask in sel.select(timeout):
+                events = None
+                if self.spin_s > 0.0 and timeout > 0.0 and emu.clock.lockstep and not ep.out:
+                    events = self._spin(sel, min(timeout, self.spin_s))
+                if not events:
+                    events = sel.select(timeout)
+                for key, mask in events:
                     if key.data == "wake":
                         try:
                             self._wake_r.recv(64)
@@ -470,6 +483,17 @@ class RobotThread(threading.Thread):
             ep.close()
             self._wake_r.close()
             self._wake_w.close()
+
+    @staticmethod
+    def _spin(sel: selectors.BaseSelector, spin_s: float) -> list:
+        """Poll `sel` without sleeping until something is ready or `spin_s` has passed."""
+        end = time.monotonic() + spin_s
+        select_, mono, yield_ = sel.select, time.monotonic, os.sched_yield
+        while True:
+            events = select_(0)
+            if events or mono() >= end:
+                return events
+            yield_()  # a runnable thread or process on this CPU goes first
 
     def _service(self, sel, now: float) -> None:
         ep = self.endpoint

@@ -44,6 +44,7 @@ class EmulatorServer:
         link_factory: LinkFactory | None = None,
         preempt_idle_s: float | None = None,
         stale_s: float = 60.0,
+        lockstep_spin_s: float = 0.0,
     ) -> None:
         if not 1 <= robots <= MAX_ROBOTS:
             raise UsageError(f"--robots must be 1..{MAX_ROBOTS}, got {robots}")
@@ -62,6 +63,9 @@ class EmulatorServer:
             preempt_idle_s if preempt_idle_s is not None else params.firmware.watchdog_ms / 1000.0
         )
         self.stale_s = stale_s
+        # Lockstep busy-polling (listeners.LOCKSTEP_SPIN_S): one robot only, each robot thread
+        # holds the GIL while it polls.
+        self.lockstep_spin_s = lockstep_spin_s if allow_lockstep and robots == 1 else 0.0
         self._emulators: list[RobotEmulator] = []
         self._endpoints: list[Endpoint] = []
         self._threads: list[RobotThread] = []
@@ -86,7 +90,7 @@ class EmulatorServer:
             self._close_endpoints()
             raise
         for ep in self._endpoints:
-            t = RobotThread(ep)
+            t = RobotThread(ep, spin_s=self.lockstep_spin_s)
             self._threads.append(t)
             t.start()
         return self

@@ -36,6 +36,7 @@ class SimEndpoint(Endpoint):
     lockstep_default = True
     sim_stat_default = True
     sim_truth_default = True  # full-precision truth for the metrics (SIMSTAT has whole degrees)
+    in_process = True  # the emulator's thread shares our GIL: no lockstep busy-polling
 
     def __init__(self, address: RobotAddress, options: Mapping[str, object]) -> None:
         super().__init__(address)

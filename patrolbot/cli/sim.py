@@ -102,6 +102,7 @@ def ready_line(ep: dict, as_json: bool) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from patrolbot.params import load_robot_params
+    from sim_server.listeners import LOCKSTEP_SPIN_S
     from sim_server.scenario import load_scenario
     from sim_server.server import EmulatorServer
 
@@ -132,6 +133,9 @@ def run(args: argparse.Namespace) -> int:
         from ._foxglove import foxglove_from_args
 
         fox = foxglove_from_args(args)  # a taken port fails now (69)
+        if truth is None and ros2 is None and fox is None:
+            # The robot thread has the process to itself: it may busy-poll between lockstep steps.
+            server.lockstep_spin_s = LOCKSTEP_SPIN_S if server.allow_lockstep and server.robots == 1 else 0.0
         server.start()
     except BaseException:
         if truth is not None:

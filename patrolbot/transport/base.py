@@ -66,6 +66,9 @@ class Endpoint:
     lockstep_default = False
     sim_stat_default = False
     sim_truth_default = False  # the emulator's full-precision truth extension (SIM_TRUTH 1)
+    #: the robot's end runs in this process (sim://): its threads share our GIL, so a lockstep
+    #: client must not busy-poll for its answer (RobotOptions.lockstep_spin_s)
+    in_process = False
 
     def __init__(self, address: RobotAddress) -> None:
         self.address = address
