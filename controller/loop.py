@@ -296,6 +296,10 @@ class TrackingLoop:
             else:
                 out = self.law.step(meas, r, dt)
             self._command(out)
+            if self.lockstep and t < end_t - 1e-9 and not self._stall_limit(st):
+                # the robot runs its next cycle while this one is accounted and published (the
+                # loop goes on: no command of this cycle follows, and the bytes are the same)
+                self._step_ahead()
             latency = time.monotonic() - st.t
             self.monitor.latency(latency)
             self.acc.add(r.t, out.xe, out.ye, out.theta_e, out, r)
@@ -306,7 +310,7 @@ class TrackingLoop:
                 self.on_cycle(k, st, out)
             # A wheel that stays stalled is blocked (an obstacle): driving on only winds the law up.
             self._stalled = self._stalled + 1 if (st.stall_left or st.stall_right) else 0
-            if self._stalled >= STALL_LIMIT:
+            if self._stalled >= STALL_LIMIT:  # (as _stall_limit foresaw)
                 side = "left" if st.stall_left else "right"
                 raise _Abort(AbortKind.STALLED, f"wheel stalled ({side}) for {STALL_LIMIT} SIPs")
             k += 1
@@ -315,6 +319,15 @@ class TrackingLoop:
             st = self._next()
 
     # ---- pieces ----------------------------------------------------------------------------
+
+    def _stall_limit(self, st: RobotState) -> bool:
+        """This cycle's state ends the run as stalled (checked at the end of the cycle)."""
+        return (st.stall_left or st.stall_right) and self._stalled + 1 >= STALL_LIMIT
+
+    def _step_ahead(self) -> None:
+        step = getattr(self.robot, "step_ahead", None)  # a Robot; test doubles may not have it
+        if step is not None:
+            step()
 
     def _next(self) -> RobotState:
         """The next fresh state; _Abort when none arrives within the stale time."""

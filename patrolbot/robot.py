@@ -318,6 +318,20 @@ class Robot:
                 if self._transport is tr and self._caller_pumps():
                     self._pump(tr, ready, time.monotonic())
 
+    def step_ahead(self) -> bool:
+        """Lockstep: send the next SIM_STEP, with the commands held for it, now rather than at the
+        next `next_state()`, so the robot computes its next cycle while the caller finishes this
+        one (metrics, telemetry). The same bytes in the same order, only earlier; commands given
+        after it go with the step after. False (nothing sent) unless in caller-driven lockstep
+        with no step outstanding."""
+        with self._cond:
+            sess = self._session
+            if sess is None or not self._caller_pumps() or sess.steps_outstanding > 0:
+                return False
+            sess.step(time.monotonic(), 1)
+            self._flush_quiet()
+            return True
+
     def _raise_if_down(self) -> None:
         reason = self._link.take_loss()
         if reason is not None:
