@@ -40,6 +40,7 @@ def test_lockstep(capsys):
     assert not any(c["aborted"] for c in conds.values())
     assert conds["zenoh+mcap"]["hub_received_per_run"] > 10 * conds["zenoh+mcap"]["cycles"] * 0.9
     assert conds["bare"]["hub_received_per_run"] is None
+    assert r["bare_speedup"] == conds["bare"]["speedup"]
     assert r["speedup"] > 5  # lockstep is not paced by a clock at all
 
 

@@ -16,6 +16,7 @@ from .common import Emulator, Hub, md_table, rnd, timed_run
 CONDITIONS = (("bare", False, False), ("mcap", False, True), ("zenoh", True, False),
               ("zenoh+mcap", True, True))
 HEADLINE = "zenoh+mcap"
+TARGETS = {"speedup": 300, "bare_speedup": 600, "total_speedup": 150}  # issue 15
 
 
 def run(quick: bool = False, repeats: int | None = None, **_: Any) -> dict[str, Any]:
@@ -53,7 +54,8 @@ def run(quick: bool = False, repeats: int | None = None, **_: Any) -> dict[str, 
             session.close()
     head = rows[HEADLINE]
     return {"robot_s": head["robot_s"], "wall_s": head["wall_s"], "speedup": head["speedup"],
-            "total_speedup": head["total_speedup"], "conditions": rows}
+            "total_speedup": head["total_speedup"], "bare_speedup": rows["bare"]["speedup"],
+            "conditions": rows}
 
 
 def table(res: dict[str, Any]) -> str:
@@ -62,4 +64,7 @@ def table(res: dict[str, Any]) -> str:
     rows = [[k, v["robot_s"], v["wall_s"], v["speedup"], v["ms_per_cycle"], v["connect_s"], v["close_s"],
              v["total_speedup"], v["hub_received_per_run"]] for k, v in res["conditions"].items()]
     return (md_table(hdr, rows, "{:g}") + f"\n\nspeedup ({HEADLINE}, loop) = {res['speedup']} "
-            f"(target >= 100); including the ARIA-paced connect and close: {res['total_speedup']}")
+            f"(target >= {TARGETS['speedup']}); bare = {res['bare_speedup']} "
+            f"(target >= {TARGETS['bare_speedup']}); "
+            f"{HEADLINE} including connect and close (total_speedup) = {res['total_speedup']} "
+            f"(target >= {TARGETS['total_speedup']})")
