@@ -84,6 +84,7 @@ def test_gains_file_errors(bad_files, key, needles):
     (["sim", "--port", "0", "--set", "robot.firmware.watchdog_ms=-5"], 78, ["watchdog_ms"]),
     (["sim", "--port", "70000"], 2, ["--port"]),
     (["sim", "--robots", "0"], 2, ["--robots"]),
+    (["sim", "--port", "0", "--robots", "129"], 2, ["--robots", "1..128"]),
     (["sim", "--speed", "nan"], 2, ["--speed"]),
     (["sim", "--port", "0", "--fault", "loss=200"], 78, ["packet_loss_pct"]),
     (["run", "sim://", "--trajectory", "circle", "--controller", "pid"], 2, ["--controller"]),

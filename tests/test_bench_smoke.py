@@ -123,7 +123,7 @@ def test_tables_without_json(capsys):
 def test_bad_options_are_one_line_errors(capsys):
     assert main(["bench", "loop", "--duration", "0"]) == 2
     assert main(["bench", "fleet", "--sizes", "1,x"]) == 2
-    assert main(["bench", "fleet", "--sizes", "100"]) == 2
+    assert main(["bench", "fleet", "--sizes", "129"]) == 2  # beyond the emulator's MAX_ROBOTS (128)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(e.startswith("patrolbot bench: error: ") for e in err)
 

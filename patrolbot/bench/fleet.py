@@ -18,8 +18,9 @@ from typing import Any
 
 from .common import Emulator, Hub, long_circle, md_table, timed_run
 
-SIZES = (1, 5, 10, 20, 30, 40, 50, 64)  # 64: the emulator's limit
+SIZES = (1, 5, 10, 20, 30, 40, 50, 64, 80, 96, 128)  # 128: the emulator's limit (MAX_ROBOTS)
 QUICK_SIZES = (1, 3)
+TARGET = 64  # issue 15: robots with no missed cycle on 2 cores
 DEFAULT_S = 20.0
 QUICK_S = 2.0
 WARMUP_CYCLES = 10  # the first second: every controller starting in the same 100 ms
@@ -126,7 +127,7 @@ def table(res: dict[str, Any]) -> str:
         tried = ", ".join(str(n) for n in res.get("sizes_tried") or [r["robots"] for r in res["per_n"]])
         return (head + f"\n\n--quick: only N = {tried}, {res['duration_s']:g} s each -- a check that the "
                 f"fleet benchmark runs, not a measure of the limit: max_robots_no_miss = "
-                f"{res['max_robots_no_miss']} of those (the full run tries N up to 64, "
-                f"{DEFAULT_S:g} s each; target >= 20)")
+                f"{res['max_robots_no_miss']} of those (the full run tries N up to {SIZES[-1]}, "
+                f"{DEFAULT_S:g} s each; target >= {TARGET})")
     return (head + f"\n\nmax_robots_no_miss = {res['max_robots_no_miss']} "
-            f"({res['duration_s']:g} s real time per N, {res['cores']} cores; target >= 20)")
+            f"({res['duration_s']:g} s real time per N, {res['cores']} cores; target >= {TARGET})")

@@ -56,8 +56,10 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
             sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
         except ValueError:
             raise UsageError(f"--sizes {args.sizes!r}: expected comma-separated robot counts") from None
-        if not sizes or any(not 1 <= n <= 64 for n in sizes):
-            raise UsageError(f"--sizes {args.sizes!r}: each size must be 1..64")
+        from sim_server.server import MAX_ROBOTS
+
+        if not sizes or any(not 1 <= n <= MAX_ROBOTS for n in sizes):
+            raise UsageError(f"--sizes {args.sizes!r}: each size must be 1..{MAX_ROBOTS}")
         opts["sizes"] = sizes
     if args.repeats is not None:
         if not 1 <= args.repeats <= 50:
