@@ -96,6 +96,16 @@ def test_fleet(capsys):
 
 
 @pytest.mark.slow
+def test_fleet_over_two_controller_processes(capsys):
+    r = _bench(capsys, "fleet", "--quick", "--json", "--sizes", "3", "--duration", "1.5", "--workers", "2")
+    row = r["per_n"][0]
+    assert r["workers"] == 2 and row["workers"] == 2 and row["robots"] == 3 and not row["errors"]
+    assert row["cycles"] >= 30 and row["hub_received"] > row["cycles"] * 5  # both processes published
+    assert row["controller_cpu_share"] > 0  # the workers' CPU, not this idle parent's
+    assert 0 <= row["missed"] <= row["missed_with_startup"]
+
+
+@pytest.mark.slow
 def test_ros2(capsys):
     r = _bench(capsys, "ros2", "--quick", "--json", "--duration", "2")
     c = r["convert"]

@@ -1,8 +1,9 @@
 """`fleet`: N emulated robots and N controllers, all publishing to one Zenoh network, real time.
 
 One `patrolbot sim --robots N` process; N controllers (one thread each, with its own driver I/O
-thread) in this process, sharing one Zenoh session connected to a hub process that subscribes to
-`patrolbot/**`. A robot misses a deadline when a SIP period passes without its command (lost or
+thread) spread over W controller processes (`--workers`, default the number of cores; `--quick`
+and W = 1: this process), each process sharing one Zenoh session connected to a hub process that
+subscribes to `patrolbot/**`. A robot misses a deadline when a SIP period passes without its command (lost or
 stale SIP, or a command later than 100 ms after its SIP). All N controllers start tracking in
 the same instant (a barrier), so their start-up work (Zenoh declarations, anchoring, the info
 record) piles into the first cycles: `missed` counts from the 11th cycle on, `missed_with_startup`
@@ -28,70 +29,122 @@ SETUP_AT_ONCE = 2
 START_S = 60.0  # all robots connected within this
 
 
-def _step(n: int, dur: float, hub: Hub, session: Any) -> dict[str, Any]:
+def _drive(urls: list[str], dur: float, session: Any, start: Any, setup: Any) -> dict[str, Any]:
+    """Run one controller thread per url in this process; the robots' logs, errors and the CPU
+    this process used from the common start (the barrier) to the end."""
     from patrolbot.params import load_robot_params
 
     ref = long_circle(dur)
     params = load_robot_params("patrolbot")  # parsed once, not once per robot
+    n = len(urls)
+    logs: list[Any] = [None] * n
+    errors: list[str] = []
+    cpu0: list[float] = []
+    # Every controller starts tracking at once, after all of them have connected and loaded
+    # their configuration: the start-up of one must not count as the run time of another.
+    # At most SETUP_AT_ONCE handshakes and set-ups at a time, so the robots already connected
+    # keep getting their SIPs read (40 parallel handshakes starved some links past 0.5 s).
+
+    def ready(_robot: Any) -> None:
+        setup.release()
+        start.wait()
+        if not cpu0:
+            cpu0.append(time.process_time())
+
+    def drive(i: int) -> None:
+        try:
+            logs[i] = timed_run(urls[i], ref, session=session, params=params,
+                                before_connect=lambda: setup.acquire(timeout=START_S), on_connected=ready)
+        except Exception as exc:  # one robot failing to connect is a result, not a crash
+            setup.release()  # (an extra permit after a failure only speeds up the others)
+            start.abort()
+            errors.append(f"{urls[i]}: {type(exc).__name__}: {exc}")
+
+    threads = [threading.Thread(target=drive, args=(i,), daemon=True) for i in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(dur + START_S + 30.0)
+    cpu1 = time.process_time()
+    done = [lg for lg in logs if lg is not None and lg.result is not None]
+    return {"timings": [lg.timing(first=WARMUP_CYCLES) for lg in done],
+            "missed_with_startup": [lg.missed() for lg in done], "lost": n - len(done), "errors": errors,
+            "cpu_s": cpu1 - (cpu0[0] if cpu0 else cpu1)}
+
+
+def _worker(urls: list[str], dur: float, endpoint: str, start: Any, setup: Any, out: Any) -> None:
+    """A controller process: its share of the robots, its own Zenoh session to the hub."""
+    from patrolbot.telemetry.zenoh_config import zenoh_config
+    from patrolbot.telemetry.zenoh_sink import open_session
+
+    session = open_session(zenoh_config(connect=[endpoint]))
+    try:
+        res = _drive(urls, dur, session, start, setup)
+    except BaseException as exc:  # noqa: BLE001 - reported as the share's result
+        res = {"timings": [], "missed_with_startup": [], "lost": len(urls), "cpu_s": 0.0,
+               "errors": [f"worker: {type(exc).__name__}: {exc}"]}
+    finally:
+        session.close()
+    out.put(res)
+
+
+def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1) -> dict[str, Any]:
+    workers = max(1, min(workers, n))
     with Emulator(robots=n) as emu:
-        logs: list[Any] = [None] * n
-        errors: list[str] = []
-        # Every controller starts tracking at once, after all of them have connected and loaded
-        # their configuration: the start-up of one must not count as the run time of another.
-        # At most SETUP_AT_ONCE handshakes and set-ups at a time, so the robots already connected
-        # keep getting their SIPs read (40 parallel handshakes starved some links past 0.5 s).
-        t_go: list[tuple[float, float, float | None]] = []  # (monotonic, process CPU, emulator CPU)
-
-        def go() -> None:
-            t_go.append((time.monotonic(), time.process_time(), emu.cpu_s()))
-
-        start = threading.Barrier(n, timeout=START_S, action=go)
-        setup = threading.Semaphore(SETUP_AT_ONCE)
-
-        def ready(_robot: Any) -> None:
-            setup.release()
-            start.wait()
-
-        def drive(i: int) -> None:
-            try:
-                logs[i] = timed_run(emu.urls[i], ref, session=session, params=params,
-                                    before_connect=lambda: setup.acquire(timeout=START_S), on_connected=ready)
-            except Exception as exc:  # one robot failing to connect is a result, not a crash
-                setup.release()  # (an extra permit after a failure only speeds up the others)
-                start.abort()
-                errors.append(f"robot {i + 1}: {type(exc).__name__}: {exc}")
-
         before = hub.count() or 0
-        threads = [threading.Thread(target=drive, args=(i,), daemon=True) for i in range(n)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(dur + START_S + 30.0)
-        t1, cpu1, ecpu1 = time.monotonic(), time.process_time(), emu.cpu_s()
-        t0, cpu0, ecpu0 = t_go[0] if t_go else (t1, cpu1, ecpu1)
+        if workers == 1:
+            t_go: list[tuple[float, float | None]] = []  # (monotonic, emulator CPU)
+            start = threading.Barrier(n, timeout=START_S,
+                                      action=lambda: t_go.append((time.monotonic(), emu.cpu_s())))
+            shares = [_drive(emu.urls, dur, session, start, threading.Semaphore(SETUP_AT_ONCE))]
+        else:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("spawn")
+            # the parent is one more party: it notes when the tracking starts
+            start = ctx.Barrier(n + 1, timeout=START_S)
+            setup = ctx.Semaphore(SETUP_AT_ONCE)
+            out = ctx.Queue()
+            procs = [ctx.Process(target=_worker, daemon=True,
+                                 args=(emu.urls[w::workers], dur, hub.endpoint, start, setup, out))
+                     for w in range(workers)]
+            for pr in procs:
+                pr.start()
+            t_go = []
+            try:
+                start.wait()
+                t_go.append((time.monotonic(), emu.cpu_s()))
+            except threading.BrokenBarrierError:
+                pass
+            shares = [out.get(timeout=dur + 2 * START_S + 60.0) for _ in procs]
+            for pr in procs:
+                pr.join(10.0)
+        t1, ecpu1 = time.monotonic(), emu.cpu_s()
+        t0, ecpu0 = t_go[0] if t_go else (t1, ecpu1)
         wall = max(1e-6, t1 - t0)  # the tracking part: from the common start to the last robot's end
     time.sleep(0.3)  # the hub's last samples
     received = (hub.count() or 0) - before
-    done = [lg for lg in logs if lg is not None and lg.result is not None]
-    timings = [lg.timing(first=WARMUP_CYCLES) for lg in done]
-    lost = n - len(done)
+    timings = [t for sh in shares for t in sh["timings"]]
+    lost = sum(sh["lost"] for sh in shares)
+    errors = [e for sh in shares for e in sh["errors"]]
     return {
-        "robots": n, "missed": sum(t["missed"] for t in timings) + lost,
-        "missed_with_startup": sum(lg.missed() for lg in done) + lost,
+        "robots": n, "workers": workers, "missed": sum(t["missed"] for t in timings) + lost,
+        "missed_with_startup": sum(m for sh in shares for m in sh["missed_with_startup"]) + lost,
         "robots_missing": sum(1 for t in timings if t["missed"]) + lost,
         "late": sum(t["late"] or 0 for t in timings),
         "period_p99_dev_ms_worst": max((t["period_p99_dev_ms"] or 0 for t in timings), default=None),
         "sip_to_command_p99_ms_worst": max((t["sip_to_command_p99_ms"] or 0 for t in timings), default=None),
         "cycles": sum(t["cycles"] for t in timings),
-        "controller_cpu_share": round((cpu1 - cpu0) / wall, 3),
+        "controller_cpu_share": round(sum(sh["cpu_s"] for sh in shares) / wall, 3),
         "emulator_cpu_share": None if ecpu0 is None or ecpu1 is None else round((ecpu1 - ecpu0) / wall, 3),
         "hub_received": received, "errors": errors[:3],
     }
 
 
 def run(quick: bool = False, duration: float | None = None, sizes: list[int] | None = None,
-        **_: Any) -> dict[str, Any]:
+        workers: int | None = None, **_: Any) -> dict[str, Any]:
     dur = duration or (QUICK_S if quick else DEFAULT_S)
+    procs = workers or (1 if quick else max(1, os.cpu_count() or 1))
     plan = list(sizes or (QUICK_SIZES if quick else SIZES))
     rows: list[dict[str, Any]] = []
     best = 0
@@ -100,7 +153,7 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
         session = hub.session()
         try:
             for n in plan:
-                row = _step(n, dur, hub, session)
+                row = _step(n, dur, hub, session, procs)
                 rows.append(row)
                 if row["missed"] == 0 and failures == 0:
                     best = n
@@ -111,7 +164,7 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
         finally:
             session.close()
     return {"max_robots_no_miss": best, "duration_s": dur, "cores": os.cpu_count(), "per_n": rows,
-            "sizes_tried": plan, "quick": quick}
+            "sizes_tried": plan, "quick": quick, "workers": procs}
 
 
 def table(res: dict[str, Any]) -> str:
@@ -130,4 +183,5 @@ def table(res: dict[str, Any]) -> str:
                 f"{res['max_robots_no_miss']} of those (the full run tries N up to {SIZES[-1]}, "
                 f"{DEFAULT_S:g} s each; target >= {TARGET})")
     return (head + f"\n\nmax_robots_no_miss = {res['max_robots_no_miss']} "
-            f"({res['duration_s']:g} s real time per N, {res['cores']} cores; target >= {TARGET})")
+            f"({res['duration_s']:g} s real time per N, {res['cores']} cores, controllers in "
+            f"{res.get('workers', 1)} process(es); target >= {TARGET})")

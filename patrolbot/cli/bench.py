@@ -39,7 +39,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "runs, not its figures")
     p.add_argument("--duration", type=float, metavar="S",
                    help="real-time seconds per run for loop (default 120), cycle (30), fleet (20 per N)")
-    p.add_argument("--sizes", metavar="N,N,...", help="fleet sizes to try (default 1,5,10,20,30,40,50,64)")
+    p.add_argument("--sizes", metavar="N,N,...",
+                   help="fleet sizes to try (default 1,5,10,20,30,40,50,64,80,96,128)")
+    p.add_argument("--workers", type=int, metavar="K",
+                   help="fleet: controller processes the robots are spread over; tracking: runs in "
+                        "parallel (default: the number of cores)")
     p.add_argument("--repeats", type=int, metavar="K",
                    help="lockstep: runs per condition (median; default 3)")
     p.set_defaults(func=run)
@@ -61,6 +65,10 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
         if not sizes or any(not 1 <= n <= MAX_ROBOTS for n in sizes):
             raise UsageError(f"--sizes {args.sizes!r}: each size must be 1..{MAX_ROBOTS}")
         opts["sizes"] = sizes
+    if args.workers is not None:
+        if not 1 <= args.workers <= 64:
+            raise UsageError(f"--workers must be 1..64, got {args.workers}")
+        opts["workers"] = args.workers
     if args.repeats is not None:
         if not 1 <= args.repeats <= 50:
             raise UsageError(f"--repeats must be 1..50, got {args.repeats}")
