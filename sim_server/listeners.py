@@ -433,6 +433,7 @@ class RobotThread(threading.Thread):
         # > 0: in lockstep, wait for the client's next step by polling this long before sleeping.
         # Only for a thread that has its process to itself (it holds the GIL while it polls).
         self.spin_s = spin_s
+        self._answered = False  # the last round sent something (a step's answer): poll next
         self._halt = threading.Event()
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
@@ -465,8 +466,10 @@ class RobotThread(threading.Thread):
                 elif timeout < MAX_SELECT_S:
                     timeout -= EPOLL_RES_S
                 events = None
-                if self.spin_s > 0.0 and timeout > 0.0 and emu.clock.lockstep and not ep.out:
+                if (self._answered and self.spin_s > 0.0 and timeout > 0.0 and emu.clock.lockstep
+                        and not ep.out):
                     events = self._spin(sel, min(timeout, self.spin_s))
+                self._answered = False
                 if not events:
                     events = sel.select(timeout)
                 for key, mask in events:
@@ -503,6 +506,7 @@ class RobotThread(threading.Thread):
         out = ep.emu.poll(now)
         if out:
             ep.queue(out, now)
+            self._answered = True
         if dout:
             ep.out += dout
         if ep.out:
