@@ -40,6 +40,7 @@ def test_lockstep(capsys):
     assert not any(c["aborted"] for c in conds.values())
     assert conds["zenoh+mcap"]["hub_received_per_run"] > 10 * conds["zenoh+mcap"]["cycles"] * 0.9
     assert conds["bare"]["hub_received_per_run"] is None
+    assert r["bare_speedup"] == conds["bare"]["speedup"]
     assert r["speedup"] > 5  # lockstep is not paced by a clock at all
 
 
@@ -95,6 +96,16 @@ def test_fleet(capsys):
 
 
 @pytest.mark.slow
+def test_fleet_over_two_controller_processes(capsys):
+    r = _bench(capsys, "fleet", "--quick", "--json", "--sizes", "3", "--duration", "1.5", "--workers", "2")
+    row = r["per_n"][0]
+    assert r["workers"] == 2 and row["workers"] == 2 and row["robots"] == 3 and not row["errors"]
+    assert row["cycles"] >= 30 and row["hub_received"] > row["cycles"] * 5  # both processes published
+    assert row["controller_cpu_share"] > 0  # the workers' CPU, not this idle parent's
+    assert 0 <= row["missed"] <= row["missed_with_startup"]
+
+
+@pytest.mark.slow
 def test_ros2(capsys):
     r = _bench(capsys, "ros2", "--quick", "--json", "--duration", "2")
     c = r["convert"]
@@ -122,7 +133,7 @@ def test_tables_without_json(capsys):
 def test_bad_options_are_one_line_errors(capsys):
     assert main(["bench", "loop", "--duration", "0"]) == 2
     assert main(["bench", "fleet", "--sizes", "1,x"]) == 2
-    assert main(["bench", "fleet", "--sizes", "100"]) == 2
+    assert main(["bench", "fleet", "--sizes", "129"]) == 2  # beyond the emulator's MAX_ROBOTS (128)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(e.startswith("patrolbot bench: error: ") for e in err)
 
