@@ -20,3 +20,6 @@ scouting:
     enabled: false   # no UDP multicast off the box (and none in CI)
   gossip:
     enabled: false
+transport:
+  shared_memory:
+    enabled: false   # our records are small: zenoh's shared-memory timers woke ~20 times a second (bench cycle)

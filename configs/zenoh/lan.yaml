@@ -14,3 +14,6 @@ scouting:
     enabled: false
   gossip:
     enabled: false
+transport:
+  shared_memory:
+    enabled: false   # our records are small: zenoh's shared-memory timers woke ~20 times a second (bench cycle)

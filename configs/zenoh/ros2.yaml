@@ -22,3 +22,6 @@ scouting:
     enabled: true
 timestamping:
   enabled: true
+transport:
+  shared_memory:
+    enabled: false   # our records are small: zenoh's shared-memory timers woke ~20 times a second (bench cycle)
