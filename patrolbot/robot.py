@@ -55,6 +55,13 @@ POLL_S = 0.01  # how often close() looks at a link that is shutting down
 # steps, keep-alive, SIP timeout, re-step) or of the pairer, or until bytes or a wake-up arrive: a
 # connected robot costs one wake-up per SIP (patrolbot bench cycle). MAX_WAIT_S bounds any sleep.
 MAX_WAIT_S = 1.0
+# Real time: a thread waiting in next_state() reads the link itself (no I/O-thread wake-up and
+# hand-off per SIP); the I/O thread keeps away from the link while one does and for READ_LEASE_S
+# after it returns (a loop computes its command and comes back well within that), then takes the
+# link back. While a caller reads, the I/O thread looks every READER_CHECK_S: a caller that stops
+# reading delays a SIP's reading (and its arrival stamp) and the session's timers by at most the sum.
+READ_LEASE_S = 0.05
+READER_CHECK_S = 0.2
 MOVE_LIMIT_MM = 5000  # ARIA advises keeping MOVE within (-5000, 5000] (spec 6.5)
 HANDSHAKE_REOPENS = 3  # TCP reconnects inside one handshake after a stale-session CLOSE
 
@@ -143,6 +150,8 @@ class Robot:
         self._stop = threading.Event()
         # Wakes the I/O thread out of its wait (close, link changes, the end of caller-driven I/O).
         self._wake_pair: tuple[socket.socket, socket.socket] | None = None
+        self._reader: threading.Thread | None = None  # real time: the thread reading in next_state()
+        self._lease_until = 0.0  # ... and until when the I/O thread stays off the link after it
         self._transport: Transport | None = None
         self._session: ClientSession | None = None
         self._param_sets: ParamSets | None = None
@@ -229,6 +238,7 @@ class Robot:
                     sess.close(now)
                     sess.poll(now)  # lockstep: CLOSE is due at once (no gap in robot time)
                     self._flush_quiet()
+                self._lease_until = 0.0  # the I/O thread runs the close from here
             self._wake()  # a parked I/O thread (lockstep) takes the link back to finish the close
             deadline = time.monotonic() + self._timing.close_gap_s + 0.5
             while self._thread is not None and self._thread.is_alive():
@@ -275,6 +285,22 @@ class Robot:
         return (sess is not None and sess.lockstep and sess.connected and self._transport is not None
                 and self._link.state == LinkState.CONNECTED)
 
+    def _may_read(self) -> bool:
+        """Real time, connected: a caller of next_state() may read the link (lock held)."""
+        sess = self._session
+        return (sess is not None and not sess.lockstep and sess.connected and self._transport is not None
+                and self._link.state == LinkState.CONNECTED and not self._stop.is_set())
+
+    def _io_parked(self, now: float) -> float | None:
+        """None if the I/O thread runs the link now, else how long it may sleep (lock held)."""
+        if self._caller_pumps():
+            return MAX_WAIT_S
+        if self._reader is not None:
+            return READER_CHECK_S
+        if now < self._lease_until and self._may_read():
+            return self._lease_until - now
+        return None
+
     # ---- states ------------------------------------------------------------------------------
 
     def next_state(self, timeout: float = 1.0) -> RobotState:
@@ -292,25 +318,41 @@ class Robot:
                     and sess.lockstep and sess.steps_outstanding <= 0):
                 sess.step(time.monotonic(), 1)
             self._flush_quiet()  # lockstep: this cycle's commands and its SIM_STEP, in one write
-        while True:
-            with self._cond:
-                if self._queue:
-                    return self._queue.popleft()
-                self._raise_if_down()
-                now = time.monotonic()
-                left = deadline - now
-                if left <= 0:
-                    raise LinkTimeout(f"no SIP from {self.robot} within {timeout:g} s ({self._link.state})")
-                if not self._caller_pumps():
-                    self._cond.wait(min(left, 0.5))  # the I/O thread delivers (and notifies)
-                    continue
-                tr = self._transport
-                assert tr is not None
-                wait = min(left, self._io_timeout(now))  # session timers, a SIP waiting for companions
-            ready = _readable(tr, wait)  # outside the lock: commands from other threads go on
-            with self._cond:
-                if self._transport is tr and self._caller_pumps():
-                    self._pump(tr, ready, time.monotonic())
+        me = threading.current_thread()
+        try:
+            while True:
+                with self._cond:
+                    if self._queue:
+                        return self._queue.popleft()
+                    self._raise_if_down()
+                    now = time.monotonic()
+                    left = deadline - now
+                    if left <= 0:
+                        raise LinkTimeout(
+                            f"no SIP from {self.robot} within {timeout:g} s ({self._link.state})")
+                    if not self._caller_pumps():
+                        if self._reader is me and not self._may_read():
+                            self._reader = None  # closing or lost: the I/O thread takes the link
+                            self._wake()
+                        if self._reader is None and self._may_read():
+                            self._reader = me  # real time: read the link here (see READ_LEASE_S)
+                        if self._reader is not me:
+                            self._cond.wait(min(left, 0.5))  # the I/O thread delivers (and notifies)
+                            continue
+                    tr = self._transport
+                    assert tr is not None
+                    wait = min(left, self._io_timeout(now))  # session timers, a SIP waiting for companions
+                ready = _readable(tr, wait)  # outside the lock: commands from other threads go on
+                with self._cond:
+                    if self._transport is tr and (self._caller_pumps()
+                                                  or (self._reader is me and self._may_read())):
+                        self._pump(tr, ready, time.monotonic())
+        finally:
+            if self._reader is me:
+                with self._cond:
+                    self._reader = None
+                    self._lease_until = time.monotonic() + READ_LEASE_S
+                    self._cond.notify_all()  # another thread waiting in next_state() may read now
 
     def _raise_if_down(self) -> None:
         reason = self._link.take_loss()
@@ -617,8 +659,10 @@ class Robot:
                         break
                     continue
                 with self._cond:
-                    parked = self._caller_pumps()
-                    timeout = MAX_WAIT_S if parked else self._io_timeout(time.monotonic())
+                    now = time.monotonic()
+                    park = self._io_parked(now)
+                    parked = park is not None
+                    timeout = park if park is not None else self._io_timeout(now)
                 want = None if parked else tr
                 if registered is not want:
                     for key in list(sel.get_map().values()):
@@ -641,7 +685,8 @@ class Robot:
                     else:
                         ready = True
                 with self._cond:
-                    if self._transport is not tr or self._session is None or self._caller_pumps():
+                    if (self._transport is not tr or self._session is None
+                            or self._io_parked(time.monotonic()) is not None):
                         continue
                     if self._pump(tr, ready, time.monotonic()):
                         break

@@ -4,6 +4,7 @@ reconnect after the emulator is stopped and restarted on the same port, link los
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import pytest
@@ -196,3 +197,35 @@ def test_estop_scenario_refuses_motion_until_reenabled(caplog):
         for _ in range(3):
             st = robot.next_state()
         assert st.motors_enabled and robot.vel(300) is True
+
+
+def test_real_time_caller_reads_the_link_and_the_io_thread_takes_over_when_it_stops(emulator):
+    """Real time: while a thread waits in next_state() it reads the link itself (no I/O-thread
+    wake-up and hand-off per SIP); once it stops asking, the I/O thread takes the link back within
+    READ_LEASE_S + READER_CHECK_S, so states keep coming (latest) stamped when they arrived."""
+    from patrolbot import robot as robot_mod
+
+    with Robot(tcp_url(emulator)) as robot:
+        robot.next_state()
+        tr = robot._transport
+        readers: list[str] = []
+        orig = tr.read
+
+        def read() -> bytes:
+            readers.append(threading.current_thread().name)
+            return orig()
+
+        tr.read = read
+        states = [robot.next_state() for _ in range(10)]
+        assert [s.seq for s in states] == list(range(states[0].seq, states[0].seq + 10))
+        assert readers and set(readers) == {threading.current_thread().name}
+        readers.clear()
+        seq0 = robot.latest.seq
+        time.sleep(1.0)  # nobody in next_state(): the I/O thread reads
+        assert set(readers) == {"patrolbot-io"}
+        assert robot.latest.seq >= seq0 + 7  # 10 SIPs/s, the I/O thread took over within 0.25 s
+        queued = [robot.next_state(timeout=0.5) for _ in range(6)]
+        gaps = [b.t - a.t for a, b in zip(queued, queued[1:])]
+        late = robot_mod.READ_LEASE_S + robot_mod.READER_CHECK_S
+        assert all(g == pytest.approx(0.1, abs=0.05) for g in gaps[1:]), gaps  # stamped on arrival
+        assert gaps[0] < 0.1 + late
