@@ -69,6 +69,9 @@ def test_cycle(capsys):
     assert set(conds) == {"zenoh+mcap", "zenoh", "none"}
     assert conds["zenoh+mcap"]["cpu_ms_p50"] == r["cpu_ms_p50"]
     assert conds["none"]["cpu_ms_mean"] < conds["zenoh+mcap"]["cpu_ms_mean"]  # telemetry costs something
+    split = conds["zenoh+mcap"]["threads_ms"]  # per thread: the loop's, the Zenoh sink's, zenoh's own
+    assert split["loop"] > 0 and split["zenoh_sink"] > 0 and conds["none"]["threads_ms"]["zenoh_sink"] == 0
+    assert r["warm_none_lockstep"]["cycles"] >= 15 and r["warm_none_lockstep"]["cpu_ms_p50"] > 0
 
 
 @pytest.mark.slow

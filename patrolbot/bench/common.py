@@ -91,6 +91,30 @@ def cpu_seconds(pid: int) -> float | None:
         return None
 
 
+def thread_cpu() -> dict[int, tuple[str, float]]:
+    """CPU seconds of each live thread of this process, by native id, with its name: Python threads
+    by their threading name, native ones (zenoh's runtime) by their kernel name. Linux
+    (/proc/self/task/*/schedstat, nanoseconds); {} elsewhere."""
+    names = {t.native_id: t.name for t in threading.enumerate()}
+    out: dict[int, tuple[str, float]] = {}
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for tid in tids:
+        try:
+            with open(f"/proc/self/task/{tid}/schedstat", encoding="ascii") as f:
+                ns = int(f.read().split()[0])
+            name = names.get(int(tid))
+            if name is None:
+                with open(f"/proc/self/task/{tid}/comm", encoding="ascii") as f:
+                    name = f.read().strip()
+        except (OSError, ValueError, IndexError):
+            continue
+        out[int(tid)] = (name, ns / 1e9)
+    return out
+
+
 class Emulator:
     """`patrolbot sim` as a separate process on 127.0.0.1 (ephemeral ports); `urls` after start."""
 
@@ -278,13 +302,14 @@ def long_circle(duration_s: float, settle_s: float = 1.0) -> Any:
 def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: float = 1.0,
               session: Any = None, mcap_path: str | None = None, controller: str = "smc",
               stale_s: float = 0.3, on_connected: Any = None, params: Any = None,
-              before_connect: Any = None, extra_sinks: Any = None) -> CycleLog:
+              before_connect: Any = None, extra_sinks: Any = None, after_cycle: Any = None) -> CycleLog:
     """One tracking run on `url` recording per-cycle times; telemetry on when session/mcap_path given.
 
     on_connected(robot) runs after all set-up, just before the loop (fleet: a start barrier);
     before_connect() just before the handshake. params: RobotParams given to the driver and the law
     (None: chosen from the robot's subclass, as `patrolbot run` does). extra_sinks(robot_id) adds
-    sinks (placed before the Zenoh sink, so they close before it).
+    sinks (placed before the Zenoh sink, so they close before it). after_cycle(k) runs after cycle
+    k's times are taken (its own cost falls in cycle k+1).
     """
     from patrolbot.robot import Robot
 
@@ -311,6 +336,8 @@ def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: flo
         log.robot_t.append(st.robot_time)
         log.proc_cpu.append(time.process_time())
         log.thread_cpu.append(time.thread_time())
+        if after_cycle is not None:
+            after_cycle(k)
 
     sinks = None
     if session is not None or extra_sinks is not None:

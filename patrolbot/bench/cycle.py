@@ -4,31 +4,78 @@ Real-time runs against a separate emulator process, side by side: telemetry Zeno
 headline, what `patrolbot run --log` does), Zenoh only, none. process = time.process_time()
 between consecutive cycles: every thread of the controller process (driver I/O thread, law,
 telemetry encoding, MCAP, Zenoh). loop thread = time.thread_time() of the loop's thread alone.
+threads: the process's CPU per cycle split by thread (/proc/self/task/*/schedstat, from cycle
+SNAP_FIRST to a few cycles before the end; the two cycles the snapshots fall in are left out of
+the percentiles): the loop thread, the driver's I/O thread, the Zenoh sink thread, other Python
+threads, and zenoh's own runtime threads (native, not ours to schedule).
 """
 
 from __future__ import annotations
 
 import os
 import tempfile
+import threading
 from typing import Any
 
-from .common import TS, Emulator, Hub, long_circle, md_table, percentile, rnd, timed_run
+from .common import TS, Emulator, Hub, long_circle, md_table, percentile, rnd, thread_cpu, timed_run
 
 DEFAULT_S = 20.0
 QUICK_S = 2.0
 CONDITIONS = (("zenoh+mcap", True, True), ("zenoh", True, False), ("none", False, False))
+SNAP_FIRST = 5  # first cycle of the per-thread split (after the start-up cycles)
+THREAD_GROUPS = ("loop", "io", "zenoh_sink", "other_python", "zenoh_runtime")
 
 
-def _stats(log: Any) -> dict[str, Any]:
-    proc = [(b - a) * 1000 for a, b in zip(log.proc_cpu, log.proc_cpu[1:])]
-    main = [(b - a) * 1000 for a, b in zip(log.thread_cpu, log.thread_cpu[1:])]
+class _ThreadSplit:
+    """Snapshots of every thread's CPU at cycle `first` and `last` (see the module docstring)."""
+
+    def __init__(self, first: int, last: int) -> None:
+        self.first, self.last = first, max(first + 1, last)
+        self.a: dict[int, tuple[str, float]] = {}
+        self.b: dict[int, tuple[str, float]] = {}
+        self.loop_tid = threading.get_native_id()
+        self.python: set[int] = set()
+
+    def __call__(self, k: int) -> None:
+        if k == self.first:
+            self.a = thread_cpu()
+        elif k == self.last:
+            self.b = thread_cpu()
+            self.python = {t.native_id for t in threading.enumerate() if t.native_id is not None}
+
+    def groups(self) -> dict[str, float | None] | None:
+        if not self.a or not self.b:
+            return None
+        n = self.last - self.first
+        out = dict.fromkeys(THREAD_GROUPS, 0.0)
+        for tid, (name, cpu) in self.b.items():
+            used = cpu - self.a.get(tid, (name, 0.0))[1]
+            if tid == self.loop_tid:
+                g = "loop"
+            elif name == "patrolbot-io":
+                g = "io"
+            elif name.startswith("zenoh-sink"):
+                g = "zenoh_sink"
+            elif tid in self.python:
+                g = "other_python"
+            else:
+                g = "zenoh_runtime"
+            out[g] += used
+        return {g: rnd(v * 1000.0 / n) for g, v in out.items()}
+
+
+def _stats(log: Any, split: _ThreadSplit) -> dict[str, Any]:
+    skip = {split.first, split.last}  # the cycles the snapshots' own cost fell in (intervals k -> k+1)
+    proc = [(b - a) * 1000 for i, (a, b) in enumerate(zip(log.proc_cpu, log.proc_cpu[1:])) if i not in skip]
+    main = [(b - a) * 1000 for i, (a, b) in enumerate(zip(log.thread_cpu, log.thread_cpu[1:]))
+            if i not in skip]
     mean = sum(proc) / len(proc) if proc else None
     return {
         "cpu_ms_p50": rnd(percentile(proc, 50)), "cpu_ms_p99": rnd(percentile(proc, 99)),
         "budget_share": None if mean is None else round(mean / (TS * 1000), 4),
         "cpu_ms_mean": rnd(mean), "cpu_ms_max": rnd(max(proc, default=None)),
         "loop_thread_ms_p50": rnd(percentile(main, 50)), "loop_thread_ms_p99": rnd(percentile(main, 99)),
-        "cycles": len(proc),
+        "cycles": len(proc), "threads_ms": split.groups(),
     }
 
 
@@ -39,17 +86,25 @@ def run(quick: bool = False, duration: float | None = None, **_: Any) -> dict[st
     with Emulator() as emu, Hub() as hub, tempfile.TemporaryDirectory() as tmp:
         session = hub.session()
         try:
+            expected = int((ref.duration + 1.0) / TS)  # cycles of the run (settle 1 s)
             for name, zen, mcap in CONDITIONS:
+                split = _ThreadSplit(SNAP_FIRST, expected - 4)
                 log = timed_run(emu.urls[0], ref, session=session if zen else None,
-                                mcap_path=os.path.join(tmp, f"{name}.mcap") if mcap else None)
-                rows[name] = _stats(log)
+                                mcap_path=os.path.join(tmp, f"{name}.mcap") if mcap else None,
+                                after_cycle=split)
+                rows[name] = _stats(log, split)
         finally:
             session.close()
+    with Emulator(lockstep=True) as emu:
+        # the same loop with no telemetry in lockstep: cycles back to back, so caches stay warm
+        # (real time sleeps 99 ms between cycles); the gap to "none" is the cost of waking cold
+        split = _ThreadSplit(SNAP_FIRST, int((ref.duration + 1.0) / TS) - 4)
+        warm = _stats(timed_run(emu.urls[0], ref, lockstep=True, after_cycle=split), split)
     head = rows["zenoh+mcap"]
     return {"cpu_ms_p50": head["cpu_ms_p50"], "cpu_ms_p99": head["cpu_ms_p99"],
             "budget_share": head["budget_share"], "cpu_ms_mean": head["cpu_ms_mean"],
             "main_thread_ms_p50": head["loop_thread_ms_p50"], "cycles": head["cycles"],
-            "duration_s": dur, "conditions": rows}
+            "duration_s": dur, "conditions": rows, "warm_none_lockstep": warm}
 
 
 def table(res: dict[str, Any]) -> str:
@@ -57,6 +112,19 @@ def table(res: dict[str, Any]) -> str:
            "loop thread p99", "budget share", "cycles"]
     rows = [[k, v["cpu_ms_p50"], v["cpu_ms_p99"], v["cpu_ms_mean"], v["cpu_ms_max"], v["loop_thread_ms_p50"],
              v["loop_thread_ms_p99"], v["budget_share"], v["cycles"]] for k, v in res["conditions"].items()]
-    return (md_table(hdr, rows, "{:.3f}") + f"\n\nCPU ms per 100 ms cycle, {res['duration_s']:g} s real time "
-            f"each; headline (zenoh+mcap): cpu_ms_p99 = {res['cpu_ms_p99']} (target <= 2), "
-            f"budget_share = {res['budget_share']}")
+    split = [[k, *(v["threads_ms"] or {}).values()] for k, v in res["conditions"].items()
+             if v.get("threads_ms")]
+    by_thread = ("\n\nCPU ms per cycle by thread (loop = the control loop's thread, io = the driver's I/O "
+                 "thread, zenoh_runtime = zenoh's native threads):\n\n"
+                 + md_table(["telemetry", *THREAD_GROUPS], split, "{:.3f}")) if split else ""
+    none = res["conditions"].get("none", {})
+    warm = res.get("warm_none_lockstep")
+    if warm:
+        by_thread += (f"\n\nThe same loop, no telemetry, in lockstep (cycles back to back, caches warm): "
+                      f"process p50 {warm['cpu_ms_p50']} ms, loop thread p50 {warm['loop_thread_ms_p50']} ms "
+                      f"per cycle (real time, none: {none.get('cpu_ms_p50')} / "
+                      f"{none.get('loop_thread_ms_p50')})")
+    return (md_table(hdr, rows, "{:.3f}") + by_thread
+            + f"\n\nCPU ms per 100 ms cycle, {res['duration_s']:g} s real time each; headline (zenoh+mcap): "
+              f"cpu_ms_p50 = {res['cpu_ms_p50']}, cpu_ms_p99 = {res['cpu_ms_p99']} (targets <= 0.5, <= 1.0), "
+              f"none p50 = {none.get('cpu_ms_p50')} (target <= 0.3), budget_share = {res['budget_share']}")
