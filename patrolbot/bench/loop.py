@@ -46,5 +46,5 @@ def table(res: dict[str, Any]) -> str:
     keys = [*KEYS, "sip_to_command_max_ms", "sip_period_p99_dev_ms", "late", "cycles"]
     rows = [[k, *(res[c].get(k) for c in conds)] for k in keys]
     return (md_table(["metric", *conds], rows, "{:.3f}")
-            + f"\n\n{res['duration_s']:g} s real time per condition (targets, idle: period_p99_dev_ms <= 0.5, "
-              "missed = 0)")
+            + f"\n\n{res['duration_s']:g} s real time per condition (targets, idle: "
+              "period_p99_dev_ms <= 0.5, missed = 0)")
