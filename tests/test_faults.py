@@ -12,7 +12,7 @@ import socket
 import time
 
 import pytest
-from helpers_emu import start_emulator, tcp_url
+from helpers_emu import start_emulator, tcp_url, wait_until
 from helpers_faults import Tap
 from minimal_client import MinimalClient
 
@@ -501,7 +501,9 @@ def test_fig5_with_a_blocked_wheel_aborts_safely_instead_of_winding_up():
         assert res.aborted and res.reason.startswith("wheel stalled (left)"), res.reason
         assert 100 <= res.cycles <= 112  # blocked at 10 s, stall bit 0.5 s later, 5 SIPs of it
         fw = server.robot(0).firmware
-        assert not fw.motors_enabled and abs(fw.plant.v) < 0.05
+        # the lockstep close does not wait for the emulator: its ENABLE 0 and CLOSE are on their way
+        assert wait_until(lambda: not fw.motors_enabled, 2.0), "motors still enabled 2 s after the close"
+        assert abs(fw.plant.v) < 0.05
         assert res.metrics["max_xe_m"] < 0.5  # stopped while the error was still small
     finally:
         server.stop()
