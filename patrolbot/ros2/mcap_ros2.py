@@ -21,9 +21,8 @@ import yaml
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from ..errors import IOFailure
 from ..interrupts import held
-from ..telemetry.mcap_log import ACTIVE_SUFFIX, CHUNK_LIMIT, LIBRARY, MESSAGE_OVERHEAD, final_path
+from ..telemetry.mcap_log import CHUNK_LIMIT, LIBRARY, MESSAGE_OVERHEAD, finish_active, open_active
 from . import messages as m
 from .names import BEST_EFFORT, INFINITE, KEEP_ALL, TRANSIENT_LOCAL, Qos
 from .options import Ros2Options
@@ -63,8 +62,7 @@ class Ros2McapLogger:
     def __init__(self, path: str | os.PathLike[str], options: Ros2Options, robot_id: str, *,
                  endpoints: Iterable[str] = DRIVER, truth_frame: str | None = None,
                  chunk_limit: int = CHUNK_LIMIT, flush_interval_s: float | None = 1.0) -> None:
-        self.path = final_path(path)
-        self.active_path = self.path.with_name(self.path.name + ACTIVE_SUFFIX)
+        self.path, self.active_path, self._file = open_active(path)
         self.translator = Translator(options, robot_id, endpoints=endpoints, truth_frame=truth_frame)
         self.namespace = self.translator.namespace
         self.chunk_limit = chunk_limit
@@ -79,11 +77,6 @@ class Ros2McapLogger:
         self._seq: dict[str, int] = {}
         self._pending = 0
         self._last_flush = time.monotonic_ns()
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.active_path, "wb")  # noqa: SIM115 - closed in close()
-        except OSError as exc:
-            raise IOFailure(f"{self.active_path}: cannot create log file ({exc.strerror})") from None
         self._writer = Writer(self._file, chunk_size=chunk_limit, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self._writer.add_metadata("patrolbot", {"robot_id": robot_id, "namespace": self.namespace,
@@ -150,13 +143,7 @@ class Ros2McapLogger:
             if self._closed:
                 return
             self._closed = True
-            try:
-                self._writer.finish()
-                self._file.flush()
-                os.fsync(self._file.fileno())
-            finally:
-                self._file.close()
-            os.replace(self.active_path, self.path)
+            finish_active(self._writer.finish, self._file, self.active_path, self.path)
 
     def __enter__(self) -> Ros2McapLogger:
         return self

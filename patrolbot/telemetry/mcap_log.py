@@ -11,10 +11,10 @@ import logging
 import os
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
@@ -42,6 +42,31 @@ def final_path(path: str | os.PathLike[str]) -> Path:
     return p if p.suffix == ".mcap" else p.with_name(p.name + ".mcap")
 
 
+def open_active(path: str | os.PathLike[str]) -> tuple[Path, Path, BinaryIO]:
+    """(final path, `.active` path, the `.active` file open for writing): a log is written under
+    its `.active` name and renamed by `finish_active` (IOFailure when it cannot be created)."""
+    final = final_path(path)
+    active = final.with_name(final.name + ACTIVE_SUFFIX)
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        f = open(active, "wb")  # noqa: SIM115 - closed in finish_active()
+    except OSError as exc:
+        raise IOFailure(f"{active}: cannot create log file ({exc.strerror})") from None
+    return final, active, f
+
+
+def finish_active(finish: Callable[[], object], f: BinaryIO, active: Path, final: Path) -> None:
+    """Write the file's end (`finish`, the writer's), make it durable, close it and rename it from
+    its `.active` name to `final` (the caller holds signals: `interrupts.held()`)."""
+    try:
+        finish()
+        f.flush()
+        os.fsync(f.fileno())
+    finally:
+        f.close()
+    os.replace(active, final)
+
+
 def _stringify(data: dict[str, Any]) -> dict[str, str]:
     # MCAP metadata is str -> str; nested values are kept as compact JSON
     return {str(k): v if isinstance(v, str) else json.dumps(v, separators=(",", ":"), default=str)
@@ -64,8 +89,7 @@ class McapLogger:
 
         `flush_interval_s` closes the open chunk at least that often, bounding what a kill loses.
         """
-        self.path = final_path(path)
-        self.active_path = self.path.with_name(self.path.name + ACTIVE_SUFFIX)
+        self.path, self.active_path, self._file = open_active(path)
         self.chunk_limit = chunk_limit
         self.flush_interval_ns = None if flush_interval_s is None else int(flush_interval_s * 1e9)
         self.messages = 0
@@ -75,11 +99,6 @@ class McapLogger:
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._last_flush = time.monotonic_ns()
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.active_path, "wb")  # noqa: SIM115 - closed in close()
-        except OSError as exc:
-            raise IOFailure(f"{self.active_path}: cannot create log file ({exc.strerror})") from None
         self._writer = McapWriter(self._file, chunk_size=chunk_limit, compression="zstd")
         self._writer.start(profile="", library=LIBRARY)
         for name, data in (metadata or {}).items():
@@ -166,13 +185,7 @@ class McapLogger:
             if self._closed:
                 return
             self._closed = True
-            try:
-                self._writer.finish()
-                self._file.flush()
-                os.fsync(self._file.fileno())
-            finally:
-                self._file.close()
-            os.replace(self.active_path, self.path)
+            finish_active(self._writer.finish, self._file, self.active_path, self.path)
 
     def __enter__(self) -> McapLogger:
         return self
