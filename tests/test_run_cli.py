@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -12,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers_cli import ENV, SHORT
 
 from controller.metrics import TABLE2_KEYS
 from patrolbot.app.runner import run_tracking
@@ -21,13 +21,6 @@ from patrolbot.telemetry.runlog import load_run
 
 # real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
 pytestmark = pytest.mark.slow
-
-ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
-SHORT = """kind: spline
-label: "short test path"
-waypoints: [[0, 0], [0.4, 0.05], [0.7, 0.2]]
-limits: {v_max: 0.3, a_max: 0.25, j_max: 0.5, a_lat_max: 0.3, w_max: 0.8}
-"""
 
 
 @pytest.fixture(scope="module")

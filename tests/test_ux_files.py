@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import socket
 import subprocess
@@ -11,23 +10,12 @@ import sys
 import time
 
 import pytest
+from helpers_cli import ENV, SHORT, cli
 from helpers_emu import free_port
 from helpers_zenoh import endpoint
 
 # real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
 pytestmark = pytest.mark.slow
-
-ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
-SHORT = """kind: spline
-label: "short test path"
-waypoints: [[0, 0], [0.4, 0.05], [0.7, 0.2]]
-limits: {v_max: 0.3, a_max: 0.25, j_max: 0.5, a_lat_max: 0.3, w_max: 0.8}
-"""
-
-
-def cli(*argv: str, timeout: float = 90, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "patrolbot", *argv], capture_output=True, text=True,
-                          timeout=timeout, env=ENV, cwd=cwd, stdin=subprocess.DEVNULL)
 
 
 def test_run_and_serve_log_to_a_folder_the_same_way_and_never_create_folders(tmp_path):

@@ -8,38 +8,16 @@ import os
 import re
 import signal
 import socket
-import subprocess
-import sys
 import time
 
 import pytest
+from helpers_cli import cli, one_line, spawn
 from helpers_emu import CommandRecorder, free_port, start_emulator, tcp_url, wait_until
 from helpers_pty import PtyProcess
 from helpers_zenoh import endpoint
 
 # real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
 pytestmark = pytest.mark.slow
-
-ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
-
-
-def cli(*argv: str, timeout: float = 60, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "patrolbot", *argv], capture_output=True, text=True,
-                          timeout=timeout, env=ENV, cwd=cwd, stdin=subprocess.DEVNULL)
-
-
-def spawn(*argv: str, **kw) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "patrolbot", *argv], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=ENV, **kw)
-
-
-def one_line(p: subprocess.CompletedProcess, code: int, *needles: str) -> str:
-    assert p.returncode == code, (p.returncode, p.stdout, p.stderr)
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
-    for n in needles:
-        assert n in lines[0], (n, lines[0])
-    return lines[0]
 
 
 def test_ctrl_c_in_demo_realtime_stops_everything_promptly_with_130(tmp_path):

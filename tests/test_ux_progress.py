@@ -4,22 +4,16 @@ nothing extra appears with --json or when the output is not a terminal."""
 from __future__ import annotations
 
 import io
-import os
 import re
 import subprocess
 import sys
 
 import pytest
+from helpers_cli import ENV, SHORT
 from helpers_pty import PtyProcess
 
 from patrolbot.cli._progress import ERASE, ProgressLine, Ticker, bar
 
-ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
-SHORT = """kind: spline
-label: "short test path"
-waypoints: [[0, 0], [0.4, 0.05], [0.7, 0.2]]
-limits: {v_max: 0.3, a_max: 0.25, j_max: 0.5, a_lat_max: 0.3, w_max: 0.8}
-"""
 RUN_LINE = re.compile(r"\[[#-]{20}\]\s+\d+\.\d/\d+\.\d s\s+\d+\.\d\d m driven\s+xe [+-]\d\.\d{3} m\s+"
                       r"ye [+-]\d\.\d{3} m\s+θe\s+[+-]\d+\.\d°")
 

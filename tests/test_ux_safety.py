@@ -8,12 +8,10 @@ a robot that is not sim:// needs a confirmation (a real pty) or --yes, and --dry
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import time
 
 import pytest
+from helpers_cli import SHORT, cli, one_line
 from helpers_emu import tcp_url
 from helpers_pty import PtyProcess
 
@@ -21,27 +19,6 @@ from patrolbot.protocol.commands import Cmd
 
 # real time, subprocesses or full runs: not in the fast subset (pytest -m "not slow")
 pytestmark = pytest.mark.slow
-
-ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
-SHORT = """kind: spline
-label: "short test path"
-waypoints: [[0, 0], [0.4, 0.05], [0.7, 0.2]]
-limits: {v_max: 0.3, a_max: 0.25, j_max: 0.5, a_lat_max: 0.3, w_max: 0.8}
-"""
-
-
-def cli(*argv: str, timeout: float = 60, stdin=subprocess.DEVNULL) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "patrolbot", *argv], capture_output=True, text=True,
-                          timeout=timeout, env=ENV, stdin=stdin)
-
-
-def one_line(p: subprocess.CompletedProcess, code: int, *needles: str) -> str:
-    assert p.returncode == code, (p.returncode, p.stdout, p.stderr)
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
-    for n in needles:
-        assert n in lines[0], (n, lines[0])
-    return lines[0]
 
 
 def test_initial_error_typed_in_centimetres_is_refused_naming_the_unit():

@@ -1,0 +1,40 @@
+"""Running the command line as a person does: `python -m patrolbot ...` in a subprocess."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from typing import Any
+
+ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
+
+# a trajectory of a few seconds, for runs that only need to start and finish
+SHORT = """kind: spline
+label: "short test path"
+waypoints: [[0, 0], [0.4, 0.05], [0.7, 0.2]]
+limits: {v_max: 0.3, a_max: 0.25, j_max: 0.5, a_lat_max: 0.3, w_max: 0.8}
+"""
+
+
+def cli(*argv: str, timeout: float = 90, cwd: Any = None, stdin: Any = subprocess.DEVNULL
+        ) -> subprocess.CompletedProcess:
+    """Run `patrolbot ARGV...` to the end; its output as text."""
+    return subprocess.run([sys.executable, "-m", "patrolbot", *argv], capture_output=True, text=True,
+                          timeout=timeout, env=ENV, cwd=cwd, stdin=stdin)
+
+
+def spawn(*argv: str, **kw: Any) -> subprocess.Popen:
+    """Start `patrolbot ARGV...` with its stdout and stderr piped (text)."""
+    return subprocess.Popen([sys.executable, "-m", "patrolbot", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=ENV, **kw)
+
+
+def one_line(p: subprocess.CompletedProcess, code: int, *needles: str) -> str:
+    """Assert exit `code` and exactly one line on stderr (no traceback) holding every needle."""
+    assert p.returncode == code, (p.returncode, p.stdout, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
