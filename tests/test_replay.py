@@ -85,7 +85,8 @@ def test_cli_replay_prefix_rate_and_timing(tmp_path, zenoh_pair, capsys):
     assert main(["replay", str(tmp_path / "run.mcap"), "--rate", "0", "--robot-id", "pb9",
                  "--zenoh-connect", ep]) == 0
     assert time.monotonic() - t0 < 0.9 * wall
-    assert wait_until(lambda: len(renamed) == 200, 5.0), len(renamed)
+    # two subscribers of the same samples: each gets them on its own schedule, so wait for both
+    assert wait_until(lambda: len(renamed) == 200 and len(got) == 400, 5.0), (len(renamed), len(got))
     assert renamed.keys()[0] == "replay/pb9/state/pose" and len(got) == 400 and len(live) == 0
     assert main(["replay", str(tmp_path / "run.mcap"), "--rate", "0", "--prefix", "patrolbot",
                  "--zenoh-connect", ep]) == 0
