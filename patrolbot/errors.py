@@ -32,6 +32,10 @@ class ConfigError(PatrolbotError):
     """A configuration file or value is invalid (names the file, key and what was expected)."""
 
 
+class PathBlocked(ConfigError):
+    """A planned path does not clear the map by the protective clearance (refused before it runs)."""
+
+
 class UsageError(PatrolbotError):
     """A command-line value is invalid."""
 

@@ -28,7 +28,7 @@ from controller.gains import LAW_GAINS, Gains
 from controller.laws import LAW_NAMES, law_gains
 from controller.trajectory import Reference, RobotLimits, load_trajectory
 from sim_server.scenario import Scenario, load_scenario, with_start
-from sim_server.world import scenario_map
+from sim_server.world import scenario_map, start_pose
 
 from ..driver.options import RobotOptions
 from ..errors import ConfigError, UsageError
@@ -39,7 +39,7 @@ from ..world import WorldMap, load_map
 from . import simlink
 from .loop import LoopConfig
 from .obstacle import parse_on_obstacle
-from .preflight import Bounds, check_reference
+from .preflight import Bounds, check_path, check_reference
 
 # The request fields only an in-process emulator (sim://) can honour, and the flag that sets each:
 # the one place that says so, for the command line and the Python call alike.
@@ -86,6 +86,9 @@ class RunRequest:
     protect: bool | None = None  # the protective layer: None = the robot file's (on); False = off
     clearance_m: float | None = None  # the layer's stop distance; None = the robot file's (0.25 m)
     on_obstacle: str = "abort"  # an obstacle in the way: "abort" the run, or "wait:S" seconds for it
+    # where a real robot stands in `map` (x m, y m, heading RADIANS): with it, the planned path is
+    # checked against the map before anything moves (on sim:// the emulator's start is known)
+    map_pose: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,6 +163,7 @@ def build_plan(req: RunRequest) -> RunPlan:
     transport_options: dict[str, object] = {}
     is_sim = address is not None and address.scheme == simlink.SIM_SCHEME.name
     world_map, map_file = _world_map(req.map)
+    model: str | None = None
     if address is not None and is_sim:
         # checked against the emulated model's physical data (?model=; else its robot_model's)
         model = simlink.sim_query(address.raw).get("model")
@@ -179,6 +183,7 @@ def build_plan(req: RunRequest) -> RunPlan:
             transport_options["world_map"] = world_map
     if map_file is not None:
         files.append(map_file)
+    _check_path(req, ref, loop, world_map, scenario, params, model, str(source or ref.name))
     if not isinstance(req.robot_params, RobotParams):
         files.append(resolve_config("robots", req.robot_params or DEFAULT_PARAMS))
     files += [Path(a) for a in req.attachments or ()]
@@ -230,6 +235,40 @@ def _world_map(name: str | os.PathLike[str] | None) -> tuple[WorldMap | None, Pa
         return None, None
     path = resolve_config("maps", name, (".map",))
     return load_map(path), path
+
+
+def _check_path(req: RunRequest, ref: Reference, loop: LoopConfig, world_map: WorldMap | None,
+                scenario: Scenario | None, params: RobotParams, model: str | None, where: str) -> None:
+    """With a map and the robot's pose in it (the emulator's start, or map_pose), the planned path
+    must keep the protective clearance from the map (PathBlocked, exit 78); nothing to check without
+    them, or with the protection off."""
+    if world_map is None:
+        return
+    if req.map_pose is not None and scenario is not None:
+        raise UsageError("--map-pose is for a real robot; on sim:// the emulator starts where --start "
+                         "(or the map's RobotHome) says")
+    if scenario is not None:
+        x, y, deg = start_pose(scenario, world_map)
+        pose = (x, y, math.radians(deg))
+        model = model or scenario.robot_model
+        if model is not None:
+            params = load_robot_params(model)  # the body the emulator moves
+    elif req.map_pose is not None:
+        pose = _map_pose(req.map_pose)
+    else:
+        return
+    protect = params.protection.enabled if req.protect is None else req.protect
+    if not protect:
+        return
+    clearance = params.protection.clearance_m if req.clearance_m is None else req.clearance_m
+    check_path(ref, world_map, pose, params.body.polygon_m, clearance, initial_error=loop.initial_error,
+               anchor=loop.anchor, where=where)
+
+
+def _map_pose(pose: tuple[float, float, float]) -> tuple[float, float, float]:
+    if len(pose) != 3 or not all(isinstance(v, int | float) and math.isfinite(v) for v in pose):
+        raise ConfigError(f"map pose must be three finite numbers (x m, y m, heading rad), got {pose!r}")
+    return float(pose[0]), float(pose[1]), float(pose[2])
 
 
 def _start_deg(start: tuple[float, float, float]) -> tuple[float, float, float]:

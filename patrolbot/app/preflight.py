@@ -1,5 +1,6 @@
 """Checks before a robot moves: plausibility bounds that name the likely unit mistake, the
-trajectory summary printed before a run, and the dry run (everything checked, nothing moved).
+trajectory summary printed before a run, the dry run (everything checked, nothing moved), and
+with a map and the robot's map pose, whether the planned path clears the map (`check_path`).
 
 The unit conventions these checks enforce (README, "Units"): data (Zenoh payloads, MCAP
 records, JSON output, trajectory files) is SI -- m, s, rad, m/s, rad/s -- unless a key names its
@@ -15,12 +16,13 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from ..errors import ConfigError, UsageError
+from ..errors import ConfigError, PathBlocked, UsageError
 
 if TYPE_CHECKING:
     from controller.trajectory import Reference
 
     from ..driver.robot import Robot
+    from ..world import WorldMap
 
 RESOLUTION_MM_S = 1.0  # VEL carries whole mm/s: anything smaller is sent as 0
 RESOLUTION_DEG_S = 1.0  # RVEL carries whole deg/s
@@ -184,3 +186,43 @@ __all__ = [
     "RESOLUTION_MM_S", "Bounds", "check_initial_error", "check_limit_mm_s", "check_reference",
     "check_rotvel_deg_s", "check_speed_mm_s", "extent", "format_summary", "robot_check", "summary",
 ]
+
+
+def planned_path(ref: Reference, map_pose: tuple[float, float, float],
+                 initial_error: tuple[float, float, float] = (0.0, 0.0, 0.0), anchor: bool = True) -> Any:
+    """The poses (N+1, 3) the run plans to drive, in the map frame: the robot's map pose, then the
+    reference placed as the run places it (anchored at the robot's start plus the initial error;
+    with anchor False, as written in the odometry frame, the odometry at its origin at the start)."""
+    import numpy as np
+
+    from .timebase import anchor_reference
+
+    if anchor:
+        placed = anchor_reference(ref, map_pose, initial_error)
+        x, y, th = placed.x, placed.y, placed.theta
+    else:
+        x0, y0, th0 = map_pose
+        c, s = math.cos(th0), math.sin(th0)
+        x, y, th = x0 + c * ref.x - s * ref.y, y0 + s * ref.x + c * ref.y, ref.theta + th0
+    return np.vstack([np.array([map_pose]), np.column_stack((x, y, th))])
+
+
+def check_path(ref: Reference, worldmap: WorldMap, map_pose: tuple[float, float, float],
+               body_m: tuple[tuple[float, float], ...], clearance_m: float, *,
+               initial_error: tuple[float, float, float] = (0.0, 0.0, 0.0), anchor: bool = True,
+               where: str = "") -> None:
+    """PathBlocked (exit 78, a plan refused) with one line naming where, unless the body swept along
+    the planned path (`planned_path`) keeps `clearance_m` from every wall, box and point of the map."""
+    from ..world import Body, World, path_clearance
+
+    poses = planned_path(ref, map_pose, initial_error, anchor)
+    found = path_clearance(World(worldmap), Body.from_points(body_m), poses, clearance_m)
+    if found.ok:
+        return
+    x, y, th = map_pose
+    k = found.index  # pose 0 is the robot's start, pose k the reference's sample k - 1
+    t = float(ref.t[min(k - 1, len(ref.t) - 1)])
+    when = "at the start" if k <= 0 else f"{t:.1f} s into the trajectory"
+    raise PathBlocked(f"{where or ref.name}: refused before anything moved: {found.describe()}, {when} "
+                      f"(map {worldmap.source}; the path placed at the robot's map pose ({x:.2f}, "
+                      f"{y:.2f}) m, {math.degrees(th):.0f} deg)")

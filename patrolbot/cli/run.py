@@ -45,7 +45,10 @@ not with --json).
 The driver's protective layer is on unless --protect off: near an obstacle its sonar sees in the
 path the robot slows down, at the clearance it stops, and the run then ends ("obstacle 0.24 m
 ahead (sonar 3, 4)") or waits for the way to clear (--on-obstacle wait:S); a bumper contact ends
-it with the motors disabled.
+it with the motors disabled. With a map and the robot's pose in it (sim:// with --map, or --map and
+--map-pose for a real robot) the planned path is checked first: a path whose swept body comes
+closer to the map than the clearance is refused before anything moves (exit 78, as an implausible
+trajectory), with one line naming where it meets the wall.
 exit codes: 0 completed (or a dry run that found nothing wrong), 1 aborted (stale link, refused
 motion, an obstacle in the way, error) or not confirmed, 130/143 interrupted, 2 usage, 69 robot
 unavailable, 74 log not writable, 78 bad configuration (also a trajectory file that is missing or
@@ -99,6 +102,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--map", metavar="NAME|FILE", default=None,
                    help=MAP_HELP + "; on sim:// the emulator runs in it (default: the scenario's world.map)")
     p.add_argument("--start", metavar="X_M,Y_M,DEG", default=None, help=START_HELP + " (sim:// only)")
+    p.add_argument("--map-pose", metavar="X_M,Y_M,DEG", default=None,
+                   help="where a real robot stands in --map now (metres, metres, degrees): the planned "
+                        "path is then checked against the map before the robot moves, as on sim://")
     p.add_argument("--robot-params", metavar="NAME|FILE",
                    help="robot parameter file (default: chosen from the robot's subclass)")
     p.add_argument("--no-anchor", action="store_true",
@@ -196,6 +202,7 @@ def request_from_args(args: argparse.Namespace) -> RunRequest:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     start = parse_start(args.start)
+    map_pose = _map_pose(args)
     args.log = log_file(args.log, "run")
     json_log, _ = log_paths(args, args.log)  # (the ROS 2 log is a sink: see _ros2.run_setup)
     return RunRequest(
@@ -208,7 +215,26 @@ def request_from_args(args: argparse.Namespace) -> RunRequest:
         bounds=preflight.Bounds(args.max_extent, args.max_duration), map=args.map,
         start=None if start is None else (start[0], start[1], math.radians(start[2])),
         protect=prot.get("protect"), clearance_m=prot.get("protect_clearance_m"),
-        on_obstacle=args.on_obstacle)
+        on_obstacle=args.on_obstacle, map_pose=map_pose)
+
+
+def _map_pose(args: argparse.Namespace) -> tuple[float, float, float] | None:
+    """--map-pose X,Y,DEG -> (m, m, rad); it needs --map and a robot that is not sim://."""
+    text = args.map_pose
+    if text is None:
+        return None
+    if args.map is None:
+        raise UsageError("--map-pose says where the robot stands in a map: give the map with --map")
+    if str(args.robot).startswith("sim://"):
+        raise UsageError("--map-pose is for a real robot; on sim:// the emulator starts where --start (or "
+                         "the map's RobotHome) says")
+    try:
+        x, y, deg = (float(v) for v in text.split(","))
+    except ValueError:
+        raise UsageError(f"--map-pose {text!r}: expected X_M,Y_M,DEG, e.g. 1.0,2.0,90") from None
+    if not all(math.isfinite(v) for v in (x, y, deg)) or max(abs(x), abs(y)) > 100_000:
+        raise UsageError(f"--map-pose {text!r}: finite metres (not millimetres) and degrees")
+    return x, y, math.radians(deg)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,0 +1,105 @@
+"""The preflight with a map: the planned path (the reference placed where the run places it) swept by
+the robot's body must keep the protective clearance from the map, or the plan is refused before
+anything opens, with one line naming where (PathBlocked, exit 78)."""
+
+from __future__ import annotations
+
+import math
+import socket
+
+import numpy as np
+import pytest
+from helpers_cli import cli, one_line
+
+from controller.trajectory import load_trajectory
+from patrolbot.app.plan import RunRequest, build_plan
+from patrolbot.app.preflight import planned_path
+from patrolbot.app.timebase import anchor_reference
+from patrolbot.errors import PathBlocked, UsageError
+from patrolbot.world import Box, format_map, make_map
+
+# a room around fig5 from the origin (it spans 0..4.3 m by 0..4.2 m), walls at least 1.2 m off
+ROOM = [(-1.5, -1.5, 5.8, -1.5), (5.8, -1.5, 5.8, 5.7), (5.8, 5.7, -1.5, 5.7), (-1.5, 5.7, -1.5, -1.5)]
+
+
+def box(x0: float, y0: float, x1: float, y1: float) -> Box:
+    return Box(((x0, y0), (x1, y0), (x1, y1), (x0, y1)), "crate")
+
+
+@pytest.fixture()
+def maps(tmp_path):
+    """room.map (fig5 fits), crate.map (a box on fig5's first straight), wall.map (a wall across it)."""
+    out = {}
+    for name, m in (("room", make_map(lines=ROOM)),
+                    ("crate", make_map(lines=ROOM, boxes=(box(1.6, -0.2, 2.0, 0.2),))),
+                    ("wall", make_map(lines=[*ROOM, (2.5, -1.5, 2.5, 1.0)]))):
+        path = tmp_path / f"{name}.map"
+        path.write_text(format_map(m))
+        out[name] = str(path)
+    return out
+
+
+def test_the_path_is_placed_where_the_run_places_it():
+    ref = load_trajectory("fig5")
+    pose, err = (1.0, -2.0, math.radians(30)), (0.3, -0.2, math.radians(10))
+    poses = planned_path(ref, pose, err)
+    placed = anchor_reference(ref, pose, err)
+    assert tuple(poses[0]) == pose  # the robot's own start first
+    assert np.allclose(poses[1:, 0], placed.x) and np.allclose(poses[1:, 1], placed.y)
+    assert np.allclose(poses[1:, 2], placed.theta)
+    # not anchored: as written in odometry, the odometry starting at its origin at the map pose
+    raw = planned_path(ref, pose, anchor=False)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    assert np.allclose(raw[1:, 0], pose[0] + c * ref.x - s * ref.y)
+
+
+def test_sim_with_a_map_checks_the_path_before_anything_opens(maps):
+    build_plan(RunRequest("sim://", "fig5", map=maps["room"]))  # fits
+    with pytest.raises(PathBlocked) as exc:
+        build_plan(RunRequest("sim://", "fig5", map=maps["wall"]))
+    msg = str(exc.value)
+    assert "\n" not in msg and "refused before anything moved" in msg
+    assert "runs into a line at (2.50," in msg and "s into the trajectory" in msg
+    assert "the clearance is 0.25 m" in msg and "map pose (0.00, 0.00) m, 0 deg" in msg
+    with pytest.raises(PathBlocked, match="a box"):
+        build_plan(RunRequest("sim://", "fig5", map=maps["crate"]))
+    # where the robot starts decides: 0.8 m to the left, fig5 passes the crate 0.38 m off
+    build_plan(RunRequest("sim://", "fig5", map=maps["crate"], start=(0.0, 0.8, 0.0)))
+    with pytest.raises(PathBlocked, match=r"passes 0.1\d m from a box"):
+        build_plan(RunRequest("sim://", "fig5", map=maps["crate"], start=(0.0, 0.5, 0.0)))
+    # ... and the initial error places the reference, as the run does
+    with pytest.raises(PathBlocked):
+        build_plan(RunRequest("sim://", "fig5", map=maps["room"], initial_error=(0.0, 1.3, 0.0)))
+    # the protection off, or a smaller clearance: no check / the smaller one
+    build_plan(RunRequest("sim://", "fig5", map=maps["crate"], protect=False))
+    with pytest.raises(PathBlocked, match="the clearance is 0.05 m"):
+        build_plan(RunRequest("sim://", "fig5", map=maps["crate"], clearance_m=0.05))
+
+
+def test_a_real_robot_is_checked_at_the_map_pose_it_is_given(maps):
+    with pytest.raises(PathBlocked, match=r"map pose \(0.00, 0.00\) m"):
+        build_plan(RunRequest("tcp://127.0.0.1:9", "fig5", map=maps["wall"], map_pose=(0.0, 0.0, 0.0)))
+    build_plan(RunRequest("tcp://127.0.0.1:9", "fig5", map=maps["wall"]))  # no pose: nothing to check
+    with pytest.raises(UsageError, match="--map-pose is for a real robot"):
+        build_plan(RunRequest("sim://", "fig5", map=maps["room"], map_pose=(0.0, 0.0, 0.0)))
+
+
+def test_the_command_line_refuses_it_with_exit_78_and_one_line(maps):
+    lsock = socket.socket()
+    lsock.bind(("127.0.0.1", 0))
+    lsock.listen(1)
+    lsock.settimeout(0.5)
+    url = f"tcp://127.0.0.1:{lsock.getsockname()[1]}"
+    try:
+        p = cli("run", url, "--trajectory", "fig5", "--map", maps["wall"], "--map-pose", "0,0,0", "--yes")
+        one_line(p, 78, "refused before anything moved", "runs into a line at (2.50,")
+        with pytest.raises(TimeoutError):
+            lsock.accept()  # the robot was never even connected to
+    finally:
+        lsock.close()
+    p = cli("run", "sim://", "--trajectory", "fig5", "--map", maps["crate"])
+    one_line(p, 78, "refused before anything moved", "a box")
+    p = cli("run", url, "--trajectory", "fig5", "--map-pose", "0,0,0", "--yes")
+    one_line(p, 2, "--map-pose", "--map")
+    p = cli("run", "sim://", "--trajectory", "fig5", "--map", maps["room"], "--on-obstacle", "wait")
+    one_line(p, 2, "on-obstacle 'wait'", "wait:S")
