@@ -1,0 +1,158 @@
+"""Acceptance of the protective layer over the real protocol against the emulator in a map: a robot
+driven at a wall stops at the clearance; a tracking run that meets a box on its path ends with the
+obstacle's reason, clear of it; the same path in a room that leaves it room runs exactly as with no
+map; `serve`'s cmd/vel is held to it; a run told to wait goes on once the way clears."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+from helpers_cli import SHORT, cli
+from helpers_emu import tcp_url
+from test_protect_wire import SonarServer, capture_b  # noqa: F401 - the fixture
+
+from patrolbot.app.plan import plan_run
+from patrolbot.app.runner import run_tracking
+from patrolbot.params import load_robot_params
+from patrolbot.telemetry.mcap_log import read_log
+from patrolbot.world import Body, Box, Pose, World, format_map, make_map, nearest_obstacle
+from sim_server.scenario import load_scenario
+from sim_server.server import EmulatorServer
+
+pytestmark = pytest.mark.slow
+
+PARAMS = load_robot_params("patrolbot")
+BODY = Body.from_points(PARAMS.body.polygon_m)
+ROOM = [(-1.5, -1.5, 5.8, -1.5), (5.8, -1.5, 5.8, 5.7), (5.8, 5.7, -1.5, 5.7), (-1.5, 5.7, -1.5, -1.5)]
+CRATE = Box(((1.6, -0.2), (2.0, -0.2), (2.0, 0.2), (1.6, 0.2)), "crate")  # on fig5's first straight
+WALL_X = 3.0
+
+
+def write_map(tmp_path: Path, name: str, **kw) -> Path:
+    path = tmp_path / f"{name}.map"
+    path.write_text(format_map(make_map(**kw)))
+    return path
+
+
+def gap_to_map(worldmap, x: float, y: float, th: float) -> float:
+    found = nearest_obstacle(World(worldmap), BODY, Pose(x, y, th), 2.0)
+    return math.inf if found is None else found.distance
+
+
+def test_drive_at_a_wall_stops_between_20_and_30_cm(tmp_path):
+    path = write_map(tmp_path, "wall", lines=[(WALL_X, -2.0, WALL_X, 2.0), *ROOM[:1]])
+    p = cli("drive", "sim://", "--map", str(path), "--vel", "400", "--duration", "12", "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    final = out["truth_final"]
+    gap = WALL_X - (final["x"] + BODY.front)
+    assert out["accepted"] and out["stopped"] and 0.2 <= gap <= 0.3, (gap, out)
+    assert abs(final["y"]) < 0.01  # straight at it, not round it
+    assert "stopped: obstacle 0.2" in p.stderr and "ahead (sonar 3, 4)" in p.stderr  # the driver's warning
+
+
+def test_a_fig5_run_stops_before_a_box_with_the_obstacle_reason(tmp_path):
+    worldmap = make_map(lines=ROOM, boxes=(CRATE,))
+    srv = EmulatorServer(PARAMS, load_scenario("nominal"), port=0, allow_lockstep=True,
+                         world_map=worldmap).start()
+    try:
+        log = tmp_path / "crate.mcap"
+        result = run_tracking(plan_run(tcp_url(srv), "fig5", realtime=False, log_path=log))
+        x, y, th = srv.robot(0).truth()
+    finally:
+        srv.stop()
+    out = result.as_dict()
+    assert out["aborted"] and out["abort"] == "obstacle", out["reason"]
+    assert out["reason"].startswith("obstacle 0.2") and "m ahead (sonar " in out["reason"]
+    assert gap_to_map(worldmap, x, y, th) >= 0.2
+    assert x < CRATE.corners[0][0]  # before the box, never past it
+    prot = out["protection"]
+    assert prot["enabled"] and prot["stopped_cycles"] >= 1 and prot["limited_cycles"] > prot["stopped_cycles"]
+    assert prot["first"].startswith("obstacle ") and 0.2 <= prot["closest_m"] <= 0.3
+    run = read_log(log)
+    cmds = [r.payload() for r in run.records if r.topic.endswith("control/command")]
+    assert {c["limit"] for c in cmds} >= {"none", "slow", "stop"}
+    slow = [c for c in cmds if c["limit"] == "slow"]
+    assert all(c["v_sent"] < c["v"] for c in slow) and slow[0]["limit_cause"].startswith("obstacle")
+    logs = [r.payload()["message"] for r in run.records if r.topic.endswith("/log")]
+    assert any(m.startswith("speed limited: obstacle") for m in logs)
+    assert any(m.startswith("stopped: obstacle") for m in logs)
+    links = [r.payload() for r in run.records if r.topic.endswith("state/link")]
+    assert links[-1]["protection"]["ahead_sonar"] and links[-1]["protection"]["ahead_m"] < 0.3
+    summary = [r.payload() for r in run.records if r.topic.endswith("control/summary")]
+    assert summary[-1]["protection"] == prot and summary[-1]["abort"] == "obstacle"
+    # the Table II footer says what limited it
+    from patrolbot.cli.run import format_result
+
+    text = format_result(out)
+    assert "ABORTED: obstacle 0.2" in text and "protection: speed limited in " in text
+
+
+def test_the_same_path_in_a_room_with_room_runs_as_with_no_map(tmp_path):
+    room = write_map(tmp_path, "room", lines=ROOM)
+    with_map = run_tracking(plan_run("sim://", "fig5", map=str(room))).as_dict()
+    without = run_tracking(plan_run("sim://", "fig5")).as_dict()
+    assert not with_map["aborted"] and not without["aborted"]
+    assert with_map["protection"]["limited_cycles"] == 0 and with_map["protection"]["closest_m"] > 1.0
+    assert "closest_m" not in without["protection"]  # no echo at all
+    assert with_map["metrics"] == without["metrics"] and with_map["truth_metrics"] == without["truth_metrics"]
+    assert with_map["cycles"] == without["cycles"]
+
+
+def test_serve_cmd_vel_is_held_to_it_and_says_so(tmp_path):
+    from helpers_serve import RID, Collector, ServiceThread, client, latest, payloads, put_json, wait_until
+
+    worldmap = make_map(lines=[(WALL_X, -2.0, WALL_X, 2.0)])
+    srv = EmulatorServer(PARAMS, load_scenario("nominal"), port=0, world_map=worldmap).start()
+    svc = ServiceThread(tcp_url(srv), robot_id=None, cmd_timeout_s=0.5)
+    sess = client(svc.ep)
+    col = Collector(sess, RID)
+    try:
+        assert wait_until(lambda: latest(col, "state/link") is not None, 10)
+        assert latest(col, "state/link")["protection"]["limit"] == "none"
+
+        def moving() -> bool:
+            put_json(sess, f"patrolbot/{RID}/cmd/vel", {"v": 0.4, "w": 0.0})
+            return srv.robot(0).firmware.truth_velocity[0] < 0.001 and srv.robot(0).truth()[0] > 1.0
+
+        assert wait_until(moving, 25, step=0.1), srv.robot(0).truth()
+        x = srv.robot(0).truth()[0]
+        assert 0.2 <= WALL_X - (x + BODY.front) <= 0.3
+        prot = latest(col, "state/link")["protection"]
+        assert prot["limit"] == "stop" and prot["cause"].startswith("obstacle 0.2") and prot["ahead_sonar"]
+        logs = [p["message"] for p in payloads(col, "log")]
+        assert any(m.startswith("stopped: obstacle 0.2") for m in logs), logs
+    finally:
+        sess.close()
+        svc.stop()
+        srv.stop()
+
+
+def test_a_run_told_to_wait_goes_on_once_the_way_clears(server, tmp_path):  # noqa: F811
+    """Over real TCP against the scripted server (its sonar set here): the way is blocked at the
+    start, the run waits, the way clears after about a second, the run goes on and completes."""
+    import threading
+
+    short = tmp_path / "short.yaml"
+    short.write_text(SHORT)
+    server.sonar = {3: 200, 4: 200}  # 0.2 m ahead: inside the clearance
+    timer = threading.Timer(1.5, lambda: setattr(server, "sonar", {i: 5000 for i in range(16)}))
+    timer.start()
+    try:
+        result = run_tracking(plan_run(server.url, str(short), settle_s=0.5, on_obstacle="wait:5",
+                                       link_timeout_s=1.0, stale_s=1.0))
+    finally:
+        timer.cancel()
+    out = result.as_dict()
+    assert not out["aborted"], out["reason"]
+    assert out["protection"]["waits"] == 1 and 0.8 < out["protection"]["waited_s"] < 3.0
+    # blocked for good: the wait ends the run with the obstacle's reason
+    server.sonar = {3: 200, 4: 200}
+    result = run_tracking(plan_run(server.url, str(short), settle_s=0.5, on_obstacle="wait:1",
+                                   link_timeout_s=1.0, stale_s=1.0))
+    out = result.as_dict()
+    assert out["aborted"] and out["abort"] == "obstacle"
+    assert out["reason"].endswith("the way did not clear within 1 s") and "sonar 3, 4" in out["reason"]
