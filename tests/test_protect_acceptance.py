@@ -39,7 +39,7 @@ def write_map(tmp_path: Path, name: str, **kw) -> Path:
 
 def gap_to_map(worldmap, x: float, y: float, th: float) -> float:
     found = nearest_obstacle(World(worldmap), BODY, Pose(x, y, th), 2.0)
-    return math.inf if found is None else found.distance
+    return math.inf if found is None else found.distance_m
 
 
 def test_drive_at_a_wall_stops_between_20_and_30_cm(tmp_path):
@@ -72,17 +72,21 @@ def test_a_fig5_run_stops_before_a_box_with_the_obstacle_reason(tmp_path):
     prot = out["protection"]
     assert prot["enabled"] and prot["stopped_cycles"] >= 1 and prot["limited_cycles"] > prot["stopped_cycles"]
     assert prot["first"].startswith("obstacle ") and 0.2 <= prot["closest_m"] <= 0.3
-    run = read_log(log)
-    cmds = [r.payload() for r in run.records if r.topic.endswith("control/command")]
+    recs = [(topic, json.loads(data)) for topic, _, _, data in read_log(log)]
+
+    def stream(name: str) -> list[dict]:
+        return [p for topic, p in recs if topic.endswith("/" + name)]
+
+    cmds = stream("control/command")
     assert {c["limit"] for c in cmds} >= {"none", "slow", "stop"}
     slow = [c for c in cmds if c["limit"] == "slow"]
     assert all(c["v_sent"] < c["v"] for c in slow) and slow[0]["limit_cause"].startswith("obstacle")
-    logs = [r.payload()["message"] for r in run.records if r.topic.endswith("/log")]
+    logs = [p["message"] for p in stream("log")]
     assert any(m.startswith("speed limited: obstacle") for m in logs)
     assert any(m.startswith("stopped: obstacle") for m in logs)
-    links = [r.payload() for r in run.records if r.topic.endswith("state/link")]
+    links = stream("state/link")
     assert links[-1]["protection"]["ahead_sonar"] and links[-1]["protection"]["ahead_m"] < 0.3
-    summary = [r.payload() for r in run.records if r.topic.endswith("control/summary")]
+    summary = stream("control/summary")
     assert summary[-1]["protection"] == prot and summary[-1]["abort"] == "obstacle"
     # the Table II footer says what limited it
     from patrolbot.cli.run import format_result
@@ -107,9 +111,9 @@ def test_serve_cmd_vel_is_held_to_it_and_says_so(tmp_path):
 
     worldmap = make_map(lines=[(WALL_X, -2.0, WALL_X, 2.0)])
     srv = EmulatorServer(PARAMS, load_scenario("nominal"), port=0, world_map=worldmap).start()
-    svc = ServiceThread(tcp_url(srv), robot_id=None, cmd_timeout_s=0.5)
+    svc = ServiceThread(tcp_url(srv), cmd_timeout_s=0.5)
     sess = client(svc.ep)
-    col = Collector(sess, RID)
+    col = Collector(sess, f"patrolbot/{RID}/**")
     try:
         assert wait_until(lambda: latest(col, "state/link") is not None, 10)
         assert latest(col, "state/link")["protection"]["limit"] == "none"
@@ -131,14 +135,15 @@ def test_serve_cmd_vel_is_held_to_it_and_says_so(tmp_path):
         srv.stop()
 
 
-def test_a_run_told_to_wait_goes_on_once_the_way_clears(server, tmp_path):  # noqa: F811
+def test_a_run_told_to_wait_goes_on_once_the_way_clears(capture_b, tmp_path):  # noqa: F811
     """Over real TCP against the scripted server (its sonar set here): the way is blocked at the
     start, the run waits, the way clears after about a second, the run goes on and completes."""
     import threading
 
     short = tmp_path / "short.yaml"
     short.write_text(SHORT)
-    server.sonar = {3: 200, 4: 200}  # 0.2 m ahead: inside the clearance
+    server = SonarServer(*capture_b)  # (one connection each)
+    server.sonar, server.bumpers = {3: 200, 4: 200}, 0  # 0.2 m ahead: inside the clearance
     timer = threading.Timer(1.5, lambda: setattr(server, "sonar", {i: 5000 for i in range(16)}))
     timer.start()
     try:
@@ -146,13 +151,18 @@ def test_a_run_told_to_wait_goes_on_once_the_way_clears(server, tmp_path):  # no
                                        link_timeout_s=1.0, stale_s=1.0))
     finally:
         timer.cancel()
+        server.close()
     out = result.as_dict()
     assert not out["aborted"], out["reason"]
     assert out["protection"]["waits"] == 1 and 0.8 < out["protection"]["waited_s"] < 3.0
     # blocked for good: the wait ends the run with the obstacle's reason
-    server.sonar = {3: 200, 4: 200}
-    result = run_tracking(plan_run(server.url, str(short), settle_s=0.5, on_obstacle="wait:1",
-                                   link_timeout_s=1.0, stale_s=1.0))
+    server = SonarServer(*capture_b)
+    server.sonar, server.bumpers = {3: 200, 4: 200}, 0
+    try:
+        result = run_tracking(plan_run(server.url, str(short), settle_s=0.5, on_obstacle="wait:1",
+                                       link_timeout_s=1.0, stale_s=1.0))
+    finally:
+        server.close()
     out = result.as_dict()
     assert out["aborted"] and out["abort"] == "obstacle"
     assert out["reason"].endswith("the way did not clear within 1 s") and "sonar 3, 4" in out["reason"]
