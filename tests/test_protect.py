@@ -330,3 +330,24 @@ def test_its_reports_validate_against_the_schemas_with_one_type_a_field():
     with pytest.raises(jsonschema.ValidationError):
         bad = {**payloads["control/command"], "limit": "maybe"}
         jsonschema.validate(bad, schema("patrolbot.ControlCommand"))
+
+
+def test_path_watch_answers_as_nearest_in_path():
+    import random
+
+    from patrolbot.world import PathWatch, nearest_in_path
+
+    rng = random.Random(3)
+    bodies = [Body.from_points(PARAMS.body.polygon_m), Body.rectangle(0.3, 0.2, 0.25),
+              Body.from_points([(0.3, 0.2), (0.1, 0.0), (0.3, -0.2), (-0.2, -0.2), (-0.2, 0.2)])]  # concave
+    layout = SonarLayout.from_degrees([(x / 1000, y / 1000, th) for x, y, th in PARAMS.sonar.units])
+    for body in bodies:
+        for margin in (0.0, 0.05):
+            watch = PathWatch(layout, body, margin, 5.0)
+            for _ in range(300):
+                readings = {i: rng.choice([5.0, rng.uniform(0.1, 3.0)]) for i in rng.sample(range(16), 8)}
+                for d in (1, -1):
+                    a, b = watch.nearest(readings, d), nearest_in_path(readings, layout, body, d, margin, 5.0)
+                    assert (a is None) == (b is None)
+                    if a is not None:
+                        assert a.sonar == b.sonar and a.distance_m == pytest.approx(b.distance_m, abs=1e-6)

@@ -4,4 +4,4 @@ Each module exposes `run(quick: bool = False, **options) -> dict` (the `--json` 
 the machine) and `table(result) -> str`. `NAMES` lists them in the order `bench all` runs them.
 """
 
-NAMES = ("codec", "world", "cycle", "lockstep", "loop", "tracking", "fleet", "foxglove", "ros2")
+NAMES = ("codec", "world", "protect", "cycle", "lockstep", "loop", "tracking", "fleet", "foxglove", "ros2")

@@ -17,7 +17,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser(
         "bench",
-        help="benchmarks: loop timing, lockstep speed, cycle cost, codec, world, tracking suite, fleet",
+        help="benchmarks: loop timing, lockstep speed, cycle cost, codec, world, protection, tracking "
+             "suite, fleet",
         description="Run one benchmark (or all) on this machine and print its table (markdown) with "
                     "the machine it ran on. Figures are measured side by side in one run; nothing "
                     "passes or fails. On a terminal a line on stderr shows which benchmark runs and "
@@ -25,6 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog="benchmarks:\n"
                "  codec     SIP decode / command encode / framing throughput\n"
                "  world     sonar and collision per cycle on a building-size map: grid index vs brute force\n"
+               "  protect   the protective layer per command and per state: no echo, an echo, off\n"
                "  cycle     CPU time per control cycle of the controller process (real time)\n"
                "  lockstep  fig5 through the full stack in lockstep, telemetry on: speedup\n"
                "  loop      real-time period jitter, missed deadlines, SIP->command; idle vs loaded\n"

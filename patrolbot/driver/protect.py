@@ -3,8 +3,9 @@
 `Protector` sits in the command path (`CommandPath`, commands.py) and sees two things:
 
 * every command (`guard(command, latest)`): the forward (or backward) speed it asks for is capped
-  by the nearest sonar echo in the body's path in that direction (`patrolbot.world.nearest_in_path`,
-  the robot's transducer layout and body polygon from its parameter file); a MOVE's distance is cut
+  by the nearest sonar echo in the body's path in that direction (`patrolbot.world.nearest_in_path`
+  as a `PathWatch`, set up once with the robot's transducer layout and body polygon from its
+  parameter file); a MOVE's distance is cut
   to stop at the clearance; `enable(True)` ends a bumper latch;
 * every new state (`on_state(state)`), because a held setpoint is re-sent by the session, not by the
   caller: the cap is worked out again from the new readings, and when the speed allowed for the
@@ -31,7 +32,7 @@ from typing import TYPE_CHECKING
 
 from ..params import Protection, RobotParams
 from ..protocol.commands import Cmd, decode_vel2, two_bytes_value
-from ..world import Body, PathObstacle, SonarLayout, nearest_in_path
+from ..world import Body, PathObstacle, PathWatch, SonarLayout
 from .commands import Command, Hold, Send
 from .logs import RateLimitedWarning, log
 from .state import RobotState
@@ -126,8 +127,7 @@ class Protector:
         self._params: RobotParams | None = None  # what it is set up for
         self.settings = Protection()
         self.enabled = options.protect is not False
-        self._layout: SonarLayout | None = None
-        self._body: Body | None = None
+        self._watch: PathWatch | None = None
         self._skip: frozenset[int] = frozenset()
         self._max_range = 5.0
         self._decel = 0.6
@@ -163,10 +163,11 @@ class Protector:
         self._params = params
         self.enabled = p.enabled if opt.protect is None else opt.protect
         units = params.sonar.units
-        self._layout = SonarLayout.from_degrees([(x / 1000.0, y / 1000.0, th) for x, y, th in units])
-        self._body = Body.from_points(params.body.polygon_m)
+        layout = SonarLayout.from_degrees([(x / 1000.0, y / 1000.0, th) for x, y, th in units])
         self._skip = frozenset(params.sonar.absent)
         self._max_range = params.sonar.max_range_mm / 1000.0
+        self._watch = PathWatch(layout, Body.from_points(params.body.polygon_m), p.side_margin_m,
+                                self._max_range)
         client, rings = params.client, params.bumpers
         self._div = client.vel2_divisor
         self._front_bits = sum(1 << (9 + i) for i in range(client.front_bumpers)) if rings.front_ring else 0
@@ -388,11 +389,10 @@ class Protector:
                 del table[i]
                 continue
             use[i] = r if r >= self._max_range else max(r - (travel - s), 0.0)
-        assert self._layout is not None and self._body is not None
+        watch = self._watch
+        assert watch is not None
         if use and min(use.values()) < self._max_range - 1e-9:
-            self._ahead = nearest_in_path(use, self._layout, self._body, 1, p.side_margin_m, self._max_range)
-            self._behind = nearest_in_path(use, self._layout, self._body, -1, p.side_margin_m,
-                                           self._max_range)
+            self._ahead, self._behind = watch.both(use)  # patrolbot.world.nearest_in_path, set up once
         else:
             self._ahead = self._behind = None
         self._cap_fwd = math.inf if self._ahead is None else speed_cap(self._ahead.distance_m, p, self._decel)

@@ -12,11 +12,12 @@ that come from a robot's parameter file.
   (beam, incidence and firing sequence).
 * contact: `Body`, `travel_limit` (how long a motion can go on before contact), `touching`,
   `nearest_obstacle`, `overlaps`; `BumperLayout` / `Bump` (which segment a contact presses).
-* clearance: `path_clearance` (swept body against the map), `nearest_in_path` (from sonar alone).
+* clearance: `path_clearance` (swept body against the map), `nearest_in_path` (from sonar alone;
+  `PathWatch` the same for one robot called every SIP).
 """
 
 from .body import Body, Bump, BumperLayout
-from .clearance import PathClearance, PathObstacle, nearest_in_path, path_clearance
+from .clearance import PathClearance, PathObstacle, PathWatch, nearest_in_path, path_clearance
 from .contact import Contact, Nearest, Travel, nearest_obstacle, overlaps, touching, travel_limit
 from .geometry import Pose
 from .grid import RayHits, World
@@ -25,8 +26,8 @@ from .sonar import SONAR_MAX_M, SONAR_MIN_M, BeamOptions, BeamSonar, SonarLayout
 
 __all__ = [
     "SONAR_MAX_M", "SONAR_MIN_M", "BeamOptions", "BeamSonar", "Body", "Box", "Bump", "BumperLayout", "Cairn",
-    "Contact", "Nearest", "PathClearance", "PathObstacle", "Pose", "RayHits", "SonarLayout", "Transducer",
-    "Travel", "World", "WorldMap", "format_map", "load_map", "make_map", "nearest_in_path",
+    "Contact", "Nearest", "PathClearance", "PathObstacle", "PathWatch", "Pose", "RayHits", "SonarLayout",
+    "Transducer", "Travel", "World", "WorldMap", "format_map", "load_map", "make_map", "nearest_in_path",
     "nearest_obstacle", "overlaps", "parse_map", "path_clearance", "read_map", "sonar_ranges", "touching",
     "travel_limit",
 ]

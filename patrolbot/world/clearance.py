@@ -226,3 +226,63 @@ def nearest_in_path(
     k = int(np.argmin(gap[j]))
     who = tuple(sorted(idx[i] for i in np.flatnonzero(per <= best + tie_m)))
     return PathObstacle(best, who, (float(px[j, k]), float(py[j, k])))
+
+
+class PathWatch:
+    """`nearest_in_path` for one robot, called again and again (a protective layer, every SIP): the
+    transducer poses, the beam's arc and the body's outline worked out once, so that a call is a
+    few array operations on the readings. The same answers as `nearest_in_path` with the same
+    arguments (the body's extent is exactly piecewise linear between its vertices' y: a table)."""
+
+    def __init__(self, layout: SonarLayout, body: Body, margin_m: float = 0.0, max_range: float = SONAR_MAX_M,
+                 cone_deg: float = 30.0, tie_m: float = 0.01) -> None:
+        self.layout, self.body = layout, body
+        self.margin_m, self.max_range, self.tie_m = margin_m, max_range, tie_m
+        ts = layout.transducers
+        offs = np.radians(np.linspace(-cone_deg / 2.0, cone_deg / 2.0, 7)) if cone_deg > 0 else np.zeros(1)
+        h = np.array([t.heading for t in ts], dtype=np.float64).reshape(-1, 1) + offs[None, :]
+        self._tx = np.array([t.x for t in ts], dtype=np.float64).reshape(-1, 1)
+        self._ty = np.array([t.y for t in ts], dtype=np.float64).reshape(-1, 1)
+        self._c, self._s = np.cos(h), np.sin(h)
+        v = body.points
+        self._ylo, self._yhi = float(v[:, 1].min()), float(v[:, 1].max())
+        knots = np.unique(np.concatenate([v[:, 1], v[:, 1] - 1e-7, v[:, 1] + 1e-7]))
+        self._ky = knots[(knots >= self._ylo) & (knots <= self._yhi)]
+        self._kx = {d: body.extent(self._ky, d) for d in (1, -1)}
+
+    def nearest(self, readings: Mapping[int, float], direction: int = 1) -> PathObstacle | None:
+        """As `nearest_in_path(readings, layout, body, direction, margin_m, max_range, cone_deg, tie_m)`."""
+        return self.both(readings)[0 if direction >= 0 else 1]
+
+    def both(self, readings: Mapping[int, float]) -> tuple[PathObstacle | None, PathObstacle | None]:
+        """The nearest echo in the path ahead and the one behind, from one pass over the readings."""
+        n = len(self.layout)
+        top = self.max_range - 1e-9
+        r = np.full(n, np.nan)
+        for i, v in readings.items():
+            if 0 <= i < n and math.isfinite(v) and v < top:
+                r[i] = v
+        rows = np.flatnonzero(np.isfinite(r))
+        if not len(rows):
+            return None, None
+        rng = r[rows, None]
+        px = self._tx[rows] + rng * self._c[rows]
+        py = self._ty[rows] + rng * self._s[rows]
+        m = self.margin_m
+        across = (py >= self._ylo - m) & (py <= self._yhi + m)
+        yc = np.clip(py, self._ylo, self._yhi)
+        out: list[PathObstacle | None] = []
+        for sign in (1, -1):
+            inside = across & (sign * px > 0)
+            if not inside.any():
+                out.append(None)
+                continue
+            ext = np.interp(yc, self._ky, self._kx[sign])
+            gap = np.where(inside, np.maximum(sign * (px - ext), 0.0), np.inf)
+            per = gap.min(axis=1)
+            j = int(np.argmin(per))
+            best = float(per[j])
+            k = int(np.argmin(gap[j]))
+            who = tuple(int(rows[i]) for i in np.flatnonzero(per <= best + self.tie_m))
+            out.append(PathObstacle(best, who, (float(px[j, k]), float(py[j, k]))))
+        return out[0], out[1]
