@@ -45,6 +45,7 @@ LIMITS = ("none", "slow", "stop", "bumper", "off")  # ProtectStatus.limit, least
 STOP_BELOW_M_S = 0.01  # a cap below this is a stop (the approach would otherwise never end)
 TURN_DROP_RAD = math.radians(15.0)  # a reading older than a turn of half a beam no longer points there
 _TRANSLATING = frozenset(("vel", "vel_rotvel", "vel2", "move"))
+_SETPOINTS = frozenset((Cmd.VEL, Cmd.VEL2, Cmd.MOVE))
 _ENDING = frozenset(("stop", "estop"))
 
 
@@ -107,14 +108,17 @@ class ProtectStatus:
         return out
 
 
-@dataclass
 class _Want:
-    """The translating setpoint in force: as asked, as sent, on which session."""
+    """The translating setpoint in force: as asked, as sent, on which session (one per command: a
+    slotted class, cheaper to make than a dataclass)."""
 
-    cmd: int  # Cmd.VEL, Cmd.VEL2 or Cmd.MOVE
-    asked: int
-    sent: int
-    connect: int  # StateIntake.connects when it was asked (a reconnect forgets it)
+    __slots__ = ("asked", "cmd", "connect", "sent")
+
+    def __init__(self, cmd: int, asked: int, sent: int, connect: int) -> None:
+        self.cmd = cmd  # Cmd.VEL, Cmd.VEL2 or Cmd.MOVE
+        self.asked = asked
+        self.sent = sent
+        self.connect = connect  # StateIntake.connects when it was asked (a reconnect forgets it)
 
 
 class Protector:
@@ -141,6 +145,7 @@ class Protector:
         self._ahead: PathObstacle | None = None
         self._behind: PathObstacle | None = None
         self._cap_fwd = self._cap_back = math.inf
+        self._free = True  # no echo in the path either way, no bumper pressed (the caps are infinite)
         self._pressed = 0  # bumper bits closed now
         self._acked = 0  # bumper bits already acted on (a latch, or pressed at an enable)
         self._latch = ""  # why the motors are off, while latched
@@ -231,6 +236,16 @@ class Protector:
                 self._unlatch()
             return command
         if not self._ready():
+            return command
+        if self._free and not self._latch:  # nothing in the way either way: note it, change nothing
+            for op in command.ops:
+                if isinstance(op, Hold | Send) and op.cmd in _SETPOINTS and isinstance(op[1], int):
+                    value: int = op[1]
+                    self._want = _Want(op.cmd, value, value, self._intake.connects)
+                    self._wanted = self._allowed = (value / 1000.0 if op.cmd != Cmd.VEL2
+                                                    else sum(decode_vel2(value, self._div)) / 2000.0)
+                    if self._limit != "none":
+                        self._set_limit("none", "")
             return command
         ops = list(command.ops)
         changed = False
@@ -327,6 +342,8 @@ class Protector:
             self._cap_fwd = 0.0
         if pressed & self._rear_bits:
             self._cap_back = 0.0
+        # nothing in the way either way: guard() takes its short path
+        self._free = not pressed and self._ahead is None and self._behind is None
         if fresh and self.settings.bumpers:
             return self._bump(fresh)
         want = self._want
@@ -398,6 +415,7 @@ class Protector:
         self._cap_fwd = math.inf if self._ahead is None else speed_cap(self._ahead.distance_m, p, self._decel)
         self._cap_back = (math.inf if self._behind is None
                           else speed_cap(self._behind.distance_m, p, self._decel))
+        # (the bumpers may set a cap of 0 after this, in on_state)
 
 
 def _stop(name: str) -> Command:
