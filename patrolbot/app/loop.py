@@ -193,6 +193,12 @@ class _Abort(Exception):
         self.kind = kind
 
 
+
+def _map_pose(st: RobotState) -> tuple[float, float, float] | None:
+    """The true pose in the emulator's map (sim/truth's `map`), when the emulator runs in one."""
+    t = st.truth
+    return (t.x, t.y, t.theta) if t is not None and t.in_map else None
+
 class TrackingLoop:
     """Runs `law` on `robot` (a connected `patrolbot.driver.robot.Robot`) along `reference`.
 
@@ -554,7 +560,7 @@ class TrackingLoop:
         recs = self._cycle_records.build(
             t_ns, st, pose, self.cfg.pose_source, health, r, out, wheel_radius=self.wheel_radius,
             period_s=timing.period_s, late=self.monitor.late, missed=self.monitor.missed,
-            sip_to_command_s=latency, truth=truth, protection=prot)
+            sip_to_command_s=latency, truth=truth, truth_map=_map_pose(st), protection=prot)
         if recs is not None:
             bus.write_many(recs)  # the cycle's records as one batch
             return
@@ -565,7 +571,8 @@ class TrackingLoop:
             t_ns, r, out, wheel_radius=self.wheel_radius, period_s=timing.period_s,
             late=self.monitor.late, missed=self.monitor.missed, sip_to_command_s=latency, protection=prot)
         if truth is not None:
-            items += ad.truth_payload(t_ns, st.robot_time, (truth[0], truth[1], truth[2]), truth[3], truth[4])
+            items += ad.truth_payload(t_ns, st.robot_time, (truth[0], truth[1], truth[2]), truth[3], truth[4],
+                                      _map_pose(st))
         ad.publish_all(bus, items, t_ns)
 
     def _log(self, level: str, message: str) -> None:
