@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from helpers_cli import SHORT, cli
-from helpers_emu import tcp_url
+from helpers_emu import tcp_url, wait_until
 from test_protect_wire import SonarServer, capture_b  # noqa: F401 - the fixture
 
 from patrolbot.app.plan import plan_run
@@ -107,7 +107,7 @@ def test_the_same_path_in_a_room_with_room_runs_as_with_no_map(tmp_path):
 
 
 def test_serve_cmd_vel_is_held_to_it_and_says_so(tmp_path):
-    from helpers_serve import RID, Collector, ServiceThread, client, latest, payloads, put_json, wait_until
+    from helpers_serve import RID, Collector, ServiceThread, client, latest, payloads, put_json
 
     worldmap = make_map(lines=[(WALL_X, -2.0, WALL_X, 2.0)])
     srv = EmulatorServer(PARAMS, load_scenario("nominal"), port=0, world_map=worldmap).start()
@@ -166,3 +166,139 @@ def test_a_run_told_to_wait_goes_on_once_the_way_clears(capture_b, tmp_path):  #
     out = result.as_dict()
     assert out["aborted"] and out["abort"] == "obstacle"
     assert out["reason"].endswith("the way did not clear within 1 s") and "sonar 3, 4" in out["reason"]
+
+
+# ---- contact (the emulator's bump ring and stall) ------------------------------------------------
+
+POLE = (1.0, 0.0)  # a scan point straight ahead, between the rays of sonar 3 and 4: no echo from it
+
+
+def test_a_bumper_contact_disables_the_motors_until_enabled():
+    from patrolbot.app import simlink
+    from patrolbot.driver.robot import Robot
+
+    simlink.register()
+    worldmap = make_map(points=[POLE])
+    with Robot("sim://", lockstep=True, transport_options={"world_map": worldmap}) as robot:
+        robot.next_state()
+        assert robot.vel(300)
+        for _ in range(60):
+            st = robot.next_state()
+            if robot.protection.latched:
+                break
+        prot = robot.protection
+        assert prot.latched and prot.limit == "bumper"
+        assert prot.cause.startswith("front bumper 3 pressed: motors disabled"), prot.cause
+        assert st.bumpers_front[3]
+        for _ in range(3):
+            st = robot.next_state()
+        assert not st.motors_enabled and abs(st.v) < 1e-3  # ENABLE 0 reached the firmware
+        x_stop = st.truth.x
+        assert POLE[0] - (x_stop + BODY.front) < 0.02  # it stopped at the touch, never through it
+        assert robot.vel(200) is False  # refused with the latch's reason
+        assert robot.enable(True)
+        for _ in range(3):
+            st = robot.next_state()
+        assert st.motors_enabled and not robot.protection.latched
+        assert robot.vel(200)  # forwards into the pole: held at zero while it is pressed
+        for _ in range(5):
+            st = robot.next_state()
+        assert st.truth.x == pytest.approx(x_stop, abs=0.002)
+        assert robot.protection.cause == "front bumper pressed"
+        assert robot.vel(-200)  # away from it: free
+        for _ in range(10):
+            st = robot.next_state()
+        assert st.truth.x < x_stop - 0.1 and not any(st.bumpers_front)
+
+
+def test_serve_cmd_enable_ends_a_bumper_latch():
+    from helpers_serve import RID, Collector, ServiceThread, ask, client, latest, payloads, put_json
+
+    srv = EmulatorServer(PARAMS, load_scenario("nominal"), port=0, world_map=make_map(points=[POLE])).start()
+    svc = ServiceThread(tcp_url(srv), cmd_timeout_s=0.5)
+    sess = client(svc.ep)
+    col = Collector(sess, f"patrolbot/{RID}/**")
+    base = f"patrolbot/{RID}"
+    try:
+        assert wait_until(lambda: latest(col, "state/link") is not None, 10)
+
+        def latched() -> bool:
+            put_json(sess, f"{base}/cmd/vel", {"v": 0.3, "w": 0.0})
+            link = latest(col, "state/link") or {}
+            return bool((link.get("protection") or {}).get("latched"))
+
+        assert wait_until(latched, 15, step=0.1)
+        ok, reply = ask(sess, f"{base}/cmd/vel", {"v": 0.2})
+        assert not ok and "front bumper 3 pressed: motors disabled; send cmd/enable" in reply["reason"]
+        assert any(m.startswith("bumper: front bumper 3 pressed") for m in
+                   (p["message"] for p in payloads(col, "log")))
+        ok, _ = ask(sess, f"{base}/cmd/enable", {"enable": True})
+        assert ok
+        x0 = srv.robot(0).truth()[0]
+
+        def backed_off() -> bool:
+            put_json(sess, f"{base}/cmd/vel", {"v": -0.2, "w": 0.0})
+            return srv.robot(0).truth()[0] < x0 - 0.1
+
+        assert wait_until(backed_off, 10, step=0.1)
+    finally:
+        sess.close()
+        svc.stop()
+        srv.stop()
+
+
+def test_teleop_r_ends_a_bumper_latch(tmp_path):
+    import time
+
+    from helpers_pty import PtyProcess
+
+    pole = write_map(tmp_path, "pole", points=[POLE])
+    term = PtyProcess(["teleop", "sim://", "--map", str(pole), "--vel-step", "150"])
+    try:
+        term.wait_for(r"waiting for a key")
+        term.send("ww")
+        end = time.monotonic() + 15
+        while time.monotonic() < end and "BUMPER front bumper 3" not in term.text():
+            term.send("k")
+            time.sleep(0.12)
+        assert "BUMPER front bumper 3 pressed" in term.text()
+        term.send(" ")
+        term.send("w")
+        term.wait_for(r"motors OFF \|.*refused: ")  # (the status line is cut at 80 columns)
+        n = len(term.text())
+        term.send("r")
+        term.send("s")  # backwards, away from the pole
+        for _ in range(10):
+            term.send("k")
+            time.sleep(0.12)
+        term.wait_for(r"protect  on", since=n)
+        term.wait_for(r"motors on", since=n)
+        term.send("q")
+        assert term.wait(10) == 0
+    finally:
+        term.close()
+
+
+def test_protect_off_drives_into_the_wall_and_stalls_there():
+    from patrolbot.app import simlink
+    from patrolbot.driver.robot import Robot
+
+    simlink.register()
+    worldmap = make_map(lines=[(WALL_X - 1.5, -2.0, WALL_X - 1.5, 2.0)])
+    wall = WALL_X - 1.5
+    with Robot("sim://", lockstep=True, protect=False, transport_options={"world_map": worldmap}) as robot:
+        robot.next_state()
+        assert robot.vel(300)
+        worst = -math.inf
+        stalled = []
+        for _ in range(90):
+            st = robot.next_state()
+            worst = max(worst, st.truth.x + BODY.front - wall)
+            if st.stall_left and st.stall_right:
+                stalled.append(st)
+        assert robot.protection.limit == "off" and not robot.protection.latched
+    assert worst <= 1e-3  # in contact, never past the wall
+    assert worst > -0.005
+    assert stalled, "both stall bits while it pushes"
+    assert any(any(s.bumpers_front) for s in stalled)  # and a front bumper bit
+    assert stalled[-1].stall_bumpers & 0x0101 == 0x0101

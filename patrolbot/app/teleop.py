@@ -224,8 +224,10 @@ class RobotLink:
             if action[0] == "vel":
                 if not r.vel_rotvel(action[1], action[2]):
                     st = r.latest
+                    prot = r.protection
                     self.note = ("refused: e-stop button pressed" if st is not None and st.estop_pressed
-                                 else "refused: motors disabled (r to enable)")
+                                 else f"refused: {prot.cause.split(':')[0]}, motors disabled (r to enable)"
+                                 if prot.latched else "refused: motors disabled (r to enable)")
                 else:
                     self.note = ""
             elif action[0] == "stop":

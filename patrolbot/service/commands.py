@@ -261,6 +261,9 @@ def motion_hint(robot: Robot) -> str:
     st = robot.latest
     if st is not None and st.estop_pressed:
         return "the e-stop button is pressed; release it, then cmd/enable"
+    prot = getattr(robot, "protection", None)
+    if prot is not None and prot.latched:  # the protective layer disabled them on a bumper contact
+        return f"{prot.cause.split(':')[0]}: motors disabled; send cmd/enable {{\"enable\": true}}"
     return "motors disabled; send cmd/enable {\"enable\": true}"
 
 
