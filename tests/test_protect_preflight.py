@@ -103,3 +103,53 @@ def test_the_command_line_refuses_it_with_exit_78_and_one_line(maps):
     one_line(p, 2, "--map-pose", "--map")
     p = cli("run", "sim://", "--trajectory", "fig5", "--map", maps["room"], "--on-obstacle", "wait")
     one_line(p, 2, "on-obstacle 'wait'", "wait:S")
+
+
+def test_protect_and_clearance_come_from_flags_and_serve_config(tmp_path):
+    from patrolbot.cli import _serve_config, build_parser
+    from patrolbot.cli._common import protect_options
+
+    f = tmp_path / "s.yaml"
+    f.write_text("robot: sim://\nprotect: off\nclearance_m: 0.4\n")
+    args = build_parser().parse_args(["serve", "--config", str(f)])
+    _serve_config.apply(args)
+    assert protect_options(args) == {"protect": False, "protect_clearance_m": 0.4}
+    args = build_parser().parse_args(["serve", "--config", str(f), "--protect", "on", "--clearance", "0.3"])
+    _serve_config.apply(args)
+    assert protect_options(args) == {"protect": True, "protect_clearance_m": 0.3}  # the flags win
+    for cmd in (["drive", "sim://", "--vel", "100", "--duration", "1"], ["teleop", "sim://"],
+                ["run", "sim://", "--trajectory", "fig5"]):
+        args = build_parser().parse_args([*cmd, "--protect", "off"])
+        assert protect_options(args) == {"protect": False}
+    f.write_text("robot: sim://\nclearance_m: 3\n")
+    from patrolbot.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="clearance_m"):
+        _serve_config.apply(build_parser().parse_args(["serve", "--config", str(f)]))
+
+
+def test_drive_with_protect_off_warns_and_a_bad_clearance_is_refused():
+    p = cli("drive", "sim://", "--vel", "100", "--duration", "0.3", "--protect", "off")
+    assert p.returncode == 0 and "protection is off" in p.stderr, p.stderr
+    one_line(cli("drive", "sim://", "--vel", "100", "--duration", "0.3", "--clearance", "3"), 2,
+             "--clearance must be 0..2 metres")
+    one_line(cli("teleop", "--zenoh", "emu0001", "--protect", "off"), 2, "--protect/--clearance apply to a "
+             "robot driven directly")
+
+
+def test_a_run_with_protect_off_says_so_in_json_and_under_table_ii(tmp_path):
+    import json
+
+    from helpers_cli import SHORT
+
+    short = tmp_path / "short.yaml"
+    short.write_text(SHORT)
+    p = cli("run", "sim://", "--trajectory", str(short), "--settle", "0.5", "--protect", "off", "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["protection"]["enabled"] is False and out["protection"]["limited_cycles"] == 0
+    assert "protection is off" in p.stderr
+    p = cli("run", "sim://", "--trajectory", str(short), "--settle", "0.5", "--protect", "off")
+    assert "protection: OFF (--protect off)" in p.stdout
+    p = cli("run", "sim://", "--trajectory", str(short), "--settle", "0.5")
+    assert p.returncode == 0 and "protection:" not in p.stdout  # on, and nothing limited it: as before
