@@ -51,6 +51,7 @@ def test_drive_at_a_wall_stops_between_20_and_30_cm(tmp_path):
     gap = WALL_X - (final["x"] + BODY.front)
     assert out["accepted"] and out["stopped"] and 0.2 <= gap <= 0.3, (gap, out)
     assert abs(final["y"]) < 0.01  # straight at it, not round it
+    assert out["protection"]["limit"] == "stop" and out["protection"]["ahead_sonar"] == [3, 4]
     assert "stopped: obstacle 0.2" in p.stderr and "ahead (sonar 3, 4)" in p.stderr  # the driver's warning
 
 

@@ -101,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
                 prev = p
         except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (Terminated): stop, then report
             interrupted = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+        prot = robot.protection  # what the protective layer did to the drive (before the stop)
         robot.stop()
         t_stop = last.robot_time
         try:
@@ -139,6 +140,7 @@ def run(args: argparse.Namespace) -> int:
                         else {"x": final.truth.x, "y": final.truth.y, "theta": final.truth.theta}),
         "sips": sips,
         "checksum_errors": health.checksum_errors,
+        "protection": prot.as_dict(),
     }
     code = {None: 0, "SIGINT": EXIT_INTERRUPTED, "SIGTERM": EXIT_TERMINATED}[interrupted]
     if args.json:
@@ -152,6 +154,8 @@ def run(args: argparse.Namespace) -> int:
     rest = "" if stopped else ", not yet at rest"
     driven = f"{last.robot_time - t0:.1f} s of {args.duration:g} s" if interrupted else f"{args.duration:g} s"
     print(f"driven  {distance:.3f} m in {driven} ({sips} SIPs){rest}")
+    if prot.limit in ("slow", "stop", "bumper"):
+        print(f"limited by the protective layer ({prot.limit}): {prot.cause}")
     if interrupted:
         print(f"interrupted ({interrupted}): robot stopped{'' if stopped else ' (still slowing down)'}, "
               "motors disabled, link closed")
