@@ -28,7 +28,7 @@ from controller.gains import LAW_GAINS, Gains
 from controller.laws import LAW_NAMES, law_gains
 from controller.trajectory import Reference, RobotLimits, load_trajectory
 from sim_server.scenario import Scenario, load_scenario, with_start
-from sim_server.world import scenario_map
+from sim_server.world import scenario_map, start_pose
 
 from ..driver.options import RobotOptions
 from ..errors import ConfigError, UsageError
@@ -38,7 +38,8 @@ from ..transport import RobotAddress, parse_robot
 from ..world import WorldMap, load_map
 from . import simlink
 from .loop import LoopConfig
-from .preflight import Bounds, check_reference
+from .obstacle import parse_on_obstacle
+from .preflight import Bounds, check_path, check_reference
 
 # The request fields only an in-process emulator (sim://) can honour, and the flag that sets each:
 # the one place that says so, for the command line and the Python call alike.
@@ -82,6 +83,12 @@ class RunRequest:
     # runs in it (instead of the scenario's world.map); None: the scenario's map, or none
     map: str | os.PathLike[str] | None = None
     start: tuple[float, float, float] | None = None  # sim:// only: x m, y m, heading RADIANS in the map
+    protect: bool | None = None  # the protective layer: None = the robot file's (on); False = off
+    clearance_m: float | None = None  # the layer's stop distance; None = the robot file's (0.25 m)
+    on_obstacle: str = "abort"  # an obstacle in the way: "abort" the run, or "wait:S" seconds for it
+    # where a real robot stands in `map` (x m, y m, heading RADIANS): with it, the planned path is
+    # checked against the map before anything moves (on sim:// the emulator's start is known)
+    map_pose: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,6 +113,8 @@ class RunPlan:
     bounds: Bounds | None
     log_path: Path | None
     files: tuple[Path, ...]  # the configuration files the run reads (the log's attachments)
+    # where a real robot stood in `map` at the start (RunRequest.map_pose, checked): the run's map -> odom
+    map_pose: tuple[float, float, float] | None = None
 
     @property
     def is_sim(self) -> bool:
@@ -138,7 +147,8 @@ def build_plan(req: RunRequest) -> RunPlan:
     mode, prior = predict_mode(req.controller, req.predict, params)
     loop = LoopConfig(settle_s=req.settle_s, initial_error=ie, pose_source=req.pose_source,
                       command=req.command, anchor=req.anchor, stale_s=req.stale_s, late_s=req.late_s,
-                      resume_s=req.resume_s, predict=mode, predict_prior_s=prior)
+                      resume_s=req.resume_s, predict=mode, predict_prior_s=prior,
+                      obstacle_wait_s=parse_on_obstacle(req.on_obstacle))
     loop.check()
     if isinstance(req.trajectory, Reference):
         ref, source = req.trajectory, None
@@ -155,6 +165,7 @@ def build_plan(req: RunRequest) -> RunPlan:
     transport_options: dict[str, object] = {}
     is_sim = address is not None and address.scheme == simlink.SIM_SCHEME.name
     world_map, map_file = _world_map(req.map)
+    model: str | None = None
     if address is not None and is_sim:
         # checked against the emulated model's physical data (?model=; else its robot_model's)
         model = simlink.sim_query(address.raw).get("model")
@@ -174,6 +185,7 @@ def build_plan(req: RunRequest) -> RunPlan:
             transport_options["world_map"] = world_map
     if map_file is not None:
         files.append(map_file)
+    _check_path(req, ref, loop, world_map, scenario, params, model, str(source or ref.name))
     if not isinstance(req.robot_params, RobotParams):
         files.append(resolve_config("robots", req.robot_params or DEFAULT_PARAMS))
     files += [Path(a) for a in req.attachments or ()]
@@ -184,7 +196,8 @@ def build_plan(req: RunRequest) -> RunPlan:
                    trajectory_source=source, controller=req.controller, gains=gains, loop=loop,
                    realtime=req.realtime, bounds=req.bounds,
                    log_path=None if req.log_path is None else Path(req.log_path),
-                   files=tuple(dict.fromkeys(files)))
+                   files=tuple(dict.fromkeys(files)),
+                   map_pose=None if req.map_pose is None else _map_pose(req.map_pose))
 
 
 def predict_mode(controller: str, predict: str | float | None,
@@ -227,6 +240,40 @@ def _world_map(name: str | os.PathLike[str] | None) -> tuple[WorldMap | None, Pa
     return load_map(path), path
 
 
+def _check_path(req: RunRequest, ref: Reference, loop: LoopConfig, world_map: WorldMap | None,
+                scenario: Scenario | None, params: RobotParams, model: str | None, where: str) -> None:
+    """With a map and the robot's pose in it (the emulator's start, or map_pose), the planned path
+    must keep the protective clearance from the map (PathBlocked, exit 78); nothing to check without
+    them, or with the protection off."""
+    if world_map is None:
+        return
+    if req.map_pose is not None and scenario is not None:
+        raise UsageError("--map-pose is for a real robot; on sim:// the emulator starts where --start "
+                         "(or the map's RobotHome) says")
+    if scenario is not None:
+        x, y, deg = start_pose(scenario, world_map)
+        pose = (x, y, math.radians(deg))
+        model = model or scenario.robot_model
+        if model is not None:
+            params = load_robot_params(model)  # the body the emulator moves
+    elif req.map_pose is not None:
+        pose = _map_pose(req.map_pose)
+    else:
+        return
+    protect = params.protection.enabled if req.protect is None else req.protect
+    if not protect:
+        return
+    clearance = params.protection.clearance_m if req.clearance_m is None else req.clearance_m
+    check_path(ref, world_map, pose, params.body.polygon_m, clearance, initial_error=loop.initial_error,
+               anchor=loop.anchor, where=where)
+
+
+def _map_pose(pose: tuple[float, float, float]) -> tuple[float, float, float]:
+    if len(pose) != 3 or not all(isinstance(v, int | float) and math.isfinite(v) for v in pose):
+        raise ConfigError(f"map pose must be three finite numbers (x m, y m, heading rad), got {pose!r}")
+    return float(pose[0]), float(pose[1]), float(pose[2])
+
+
 def _start_deg(start: tuple[float, float, float]) -> tuple[float, float, float]:
     """RunRequest.start (m, m, rad) checked, as a scenario's world.start (m, m, deg)."""
     if len(start) != 3 or not all(isinstance(v, int | float) and math.isfinite(v) for v in start):
@@ -260,7 +307,8 @@ def _robot_options(req: RunRequest, params: RobotParams, lockstep: bool,
         params=params if req.robot_params is not None else None,
         pose_source=req.pose_source, lockstep=lockstep, link_timeout_s=req.link_timeout_s,
         connect_timeout_s=req.connect_timeout_s, tcp_connect_timeout_s=min(3.0, req.connect_timeout_s),
-        robot_id=req.robot_id, transport_options=transport_options, **reconnect)
+        robot_id=req.robot_id, transport_options=transport_options, protect=req.protect,
+        protect_clearance_m=req.clearance_m, **reconnect)
     options.check()
     return options
 

@@ -118,13 +118,14 @@ def run_tracking(
 
 def _world_telemetry(bus: TelemetryBus | None, rob: Robot, params: RobotParams, plan: RunPlan) -> Any:
     """The run's sonar, bumper and map records (telemetry.mapview): the map is the plan's (on sim://
-    the emulator's), the map pose the emulator's ground truth when it runs in a map (in_map)."""
+    the emulator's); the map pose the emulator's ground truth when it runs in a map (in_map), or
+    the plan's map_pose, where a real robot was put (--map-pose), for its first state."""
     if bus is None:
         return None
     from ..telemetry.mapview import MapLocator, WorldTelemetry
 
     worldmap = plan.world_map if plan.world_map is not None else simlink.emulator_map(rob)
-    return WorldTelemetry(bus.robot_id, params, worldmap, MapLocator(truth=True))
+    return WorldTelemetry(bus.robot_id, params, worldmap, MapLocator(truth=True, start=plan.map_pose))
 
 
 def _viz_tracker(bus: TelemetryBus | None, viz: Any) -> Any:

@@ -24,7 +24,8 @@ EPILOG = """keys:
   any other key keeps the current setpoint alive: hold one to cruise.
 dead man: no key for --deadman seconds (0.5), the terminal losing focus, or Ctrl-Z stops the robot
 and zeroes the setpoint. The status line shows commanded and measured v (mm/s) and ω (deg/s),
-the battery, the link and the motors.
+the battery, the link and the motors; the line below it the protective layer: why the speed is
+limited (an obstacle in the path, a bumper), else the nearest obstacle ahead and behind.
 
 examples:
   patrolbot teleop sim://                      (the bundled emulator, in real time)
@@ -73,9 +74,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--robot-id", default=None, help="robot id (direct links; default from the robot)")
     p.add_argument("--link-timeout", type=float, default=0.5, metavar="S",
                    help="link lost after S seconds without a SIP (default 0.5)")
-    from ._common import add_world_arguments
+    from ._common import add_protect_arguments, add_world_arguments
 
     add_world_arguments(p)
+    add_protect_arguments(p)  # a robot driven directly; a served one is protected by its serve
     add_zenoh_arguments(p)
     p.set_defaults(func=run)
 
@@ -93,6 +95,9 @@ def _check(args: argparse.Namespace) -> None:
 
     check_limit_mm_s("--max-vel", args.max_vel)  # 0.4 typed in m/s would stop every motion
     check_limit_mm_s("--vel-step", args.vel_step)
+    if args.zenoh and (args.protect is not None or args.clearance is not None):
+        raise UsageError("--protect/--clearance apply to a robot driven directly; a served robot is "
+                         "protected by its `patrolbot serve` (serve --protect, --clearance)")
 
 
 def _open_link(args: argparse.Namespace) -> tuple[Any, Any]:
@@ -147,7 +152,7 @@ class Terminal:
         if not self.active:
             return
         self.active = False
-        self._write("\r\n" + LEAVE)
+        self._write("\x1b[1B\r\n" + LEAVE)  # below the protection line
         try:
             termios.tcsetattr(self.fd, termios.TCSADRAIN, self.saved)
         except termios.error:  # the terminal is gone (SIGHUP)
@@ -183,7 +188,7 @@ class _Hangup(KeyboardInterrupt):
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..app.teleop import KeyDecoder, TeleopCore, effective_limits, status_line
+    from ..app.teleop import KeyDecoder, TeleopCore, effective_limits, protection_line, status_line
 
     _check(args)
     fd = sys.stdin.fileno()
@@ -252,7 +257,9 @@ def run(args: argparse.Namespace) -> int:
                 st = link.status()
                 if status_log.last and not st.note:
                     st.note = status_log.last
-                term._write("\r" + status_line(core, st, term.width()) + "\x1b[K")
+                width = term.width()  # the protection on the line below, the cursor back on the status
+                term._write("\r\n" + protection_line(st, width) + "\x1b[K\x1b[1A\r"
+                            + status_line(core, st, width) + "\x1b[K")
         return 0
     finally:
         root.handlers = handlers
