@@ -69,7 +69,10 @@ def mcap_messages(path: Path) -> tuple[dict[str, str], dict[str, dict[int, list[
 @pytest.mark.slow
 def test_live_view_of_a_run_carries_what_the_layout_reads_at_the_robot_rate(tmp_path):
     (tmp_path / "short.yaml").write_text(SHORT)
+    # in a map, so that its scene, the sonar and map -> odom are there too (the map was sent before
+    # the viewer subscribed: it is re-sent to it)
     proc = patrolbot("run", "sim://", "--trajectory", "short.yaml", "--realtime", "--settle", "1",
+                     "--map", "room", "--start=-1,0,0",
                      "--foxglove", "0", "--no-zenoh", "--log", "run.mcap", "--json", cwd=tmp_path)
     try:
         port = announced_port(proc)
