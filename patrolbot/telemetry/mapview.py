@@ -15,6 +15,9 @@ instant (REP 105: map -> odom -> base_link). `MapLocator` knows the map pose eit
 emulator's ground truth (SimTruth in the map frame, flagged `in_map`, when the emulator runs in a
 map: a new transform every state, which shows the odometry's drift) or from a pose given once for
 the first state (a real robot put at a known place: one transform for the whole run).
+
+`WorldTelemetry` joins them with the sensors' records (`sensors.SensorRecords`) for a driver-side
+publisher: the run's loop and the service each call `start` once and `state` with every state.
 """
 
 from __future__ import annotations
