@@ -16,6 +16,7 @@ from patrolbot.app.plan import RunRequest, build_plan
 from patrolbot.app.preflight import planned_path
 from patrolbot.app.timebase import anchor_reference
 from patrolbot.errors import PathBlocked, UsageError
+from patrolbot.params import load_robot_params
 from patrolbot.world import Box, format_map, make_map
 
 # a room around fig5 from the origin (it spans 0..4.3 m by 0..4.2 m), walls at least 1.2 m off
@@ -153,3 +154,23 @@ def test_a_run_with_protect_off_says_so_in_json_and_under_table_ii(tmp_path):
     assert "protection: OFF (--protect off)" in p.stdout
     p = cli("run", "sim://", "--trajectory", str(short), "--settle", "0.5")
     assert p.returncode == 0 and "protection:" not in p.stdout  # on, and nothing limited it: as before
+
+
+def test_cmd_run_takes_on_obstacle_as_the_command_line_does():
+    import json
+
+    from patrolbot.errors import CommandRejected
+    from patrolbot.service.commands import Limits, Run, parse_command
+    from patrolbot.service.runs import prepare_run
+
+    lim = Limits.from_robot(1500, 300)
+    cmd = parse_command("run", json.dumps({"trajectory": "fig5", "on_obstacle": "wait:3"}).encode(), lim)
+    assert isinstance(cmd, Run) and cmd.on_obstacle == "wait:3"
+    assert prepare_run(cmd, lim, load_robot_params("patrolbot")).loop.obstacle_wait_s == 3.0
+    assert parse_command("run", b'{"trajectory": "fig5"}', lim).on_obstacle == "abort"
+    with pytest.raises(CommandRejected, match="abort or wait:S") as exc:
+        parse_command("run", b'{"trajectory": "fig5", "on_obstacle": "wait:-1"}', lim)
+    assert exc.value.kind == "rejected"
+    with pytest.raises(CommandRejected, match="must be a string") as exc:
+        parse_command("run", b'{"trajectory": "fig5", "on_obstacle": 5}', lim)
+    assert exc.value.kind == "malformed"
