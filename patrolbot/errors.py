@@ -5,6 +5,7 @@ knows nothing about exit codes.
 
     PatrolbotError
     ├── ConfigError          a configuration file or value is invalid
+    │   └── PathBlocked      a planned path does not keep the protective clearance from the map
     ├── UsageError           a command-line value or robot string is invalid
     ├── IOFailure            a file could not be read or written
     ├── Cancelled            a run was cancelled on request (cmd/cancel)

@@ -168,7 +168,9 @@ def test_a_transducer_pressed_past_the_wall_reads_the_minimum_range():
 
 def _room_robot(start=(0.0, 0.0, 0.0)) -> Robot:
     simlink.register()
-    return Robot("sim://", transport_options={"world_map": make_map(lines=AMRISIM_ROOM), "start": start})
+    # the protective layer off: these tests drive into the wall on purpose (the emulator's contact)
+    return Robot("sim://", transport_options={"world_map": make_map(lines=AMRISIM_ROOM), "start": start},
+                 protect=False)
 
 
 def test_the_driver_sees_the_stop_the_stall_and_the_bump():
@@ -221,7 +223,9 @@ def test_a_run_in_a_map_logs_the_map_pose(tmp_path):
     from patrolbot.telemetry.mcap_log import read_log
 
     log = tmp_path / "run.mcap"
-    plan = plan_run("sim://", "circle", map="office", start=(10.0, 6.0, 0.0), settle_s=0.5, log_path=log)
+    # (protect=False: the circle from there meets a scan point; the map pose is what is checked here)
+    plan = plan_run("sim://", "circle", map="office", start=(10.0, 6.0, 0.0), settle_s=0.5, log_path=log,
+                    protect=False)
     res = run_tracking(plan, viz=False)
     assert res.truth_metrics is not None
     truths = [orjson.loads(data) for topic, _, _, data in read_log(log) if topic.endswith("/sim/truth")]
@@ -234,7 +238,7 @@ def test_a_run_in_a_map_logs_the_map_pose(tmp_path):
 @pytest.mark.slow
 def test_patrolbot_drive_at_the_wall_stops_in_contact():
     p = cli("drive", "sim://", "--map", "room", "--start", "0,0,0", "--vel", "300", "--duration", "12",
-            "--json", timeout=120)
+            "--json", "--protect", "off", timeout=120)  # into the wall on purpose
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
     # room.map: the wall at x = 3 m, scanned (10 mm discs on it): the robot's front on them, no further

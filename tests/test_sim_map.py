@@ -122,7 +122,8 @@ def test_the_plan_loads_the_map_once_and_hands_it_to_the_emulator(short):
 def test_the_plan_takes_the_scenarios_map(short, tmp_path):
     sc = tmp_path / "in-office.yaml"
     sc.write_text("world: {map: office, start: [3, 6, 0]}\n")
-    plan = plan_run("sim://", short, scenario=str(sc))
+    # (protect=False: from there the short path passes a scan point closer than the clearance)
+    plan = plan_run("sim://", short, scenario=str(sc), protect=False)
     assert plan.world_map is not None and len(plan.world_map.lines) == 26
     assert plan.options.transport_options["world_map"] is plan.world_map
     assert "office.map" in [f.name for f in plan.files]
