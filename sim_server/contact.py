@@ -64,6 +64,8 @@ class ContactGuard:
     def reset(self) -> None:
         """Forget what was measured (power-on, a pose set from outside)."""
         self.budget = 0.0  # m: every body point may travel this far before anything can be touched
+        self._acc: float | None = None  # the reach's acceleration term (m/s^2), from the plant
+        self._varies, self._slip = False, 1.0
         self._skip = 0  # chunks to go before the clearance is measured again
         self.big_clear = False  # the grown body is known to be clear of everything here
         self.touch: Pose | None = None  # the pose of the last contact, while the body has not moved
@@ -100,10 +102,15 @@ class ContactGuard:
                 self._pinned(p, pin)
                 n -= pin
                 continue
-            k = self._free_steps(p, k)
+            x0, y0, th0 = p.x, p.y, p.th
+            k = self._free_steps(p, k)  # (self.budget: the clearance here, measured afresh if need be)
             if k:
+                clear = self.budget
                 p._run(k)
                 n -= k
+                # what is left: every body point ends at most |dc| + R |dth| from where it started
+                self.budget = clear - math.hypot(p.x - x0, p.y - y0) - self.radius * abs(p.th - th0)
+                self.big_clear = self.budget >= self.big_reach
                 continue
             k = min(n, NEAR_CHUNK)
             self._near(p, k)
@@ -112,19 +119,22 @@ class ContactGuard:
     def _reach(self, p: Plant, t: float) -> float:
         """A bound (m) on how far any point of the body can travel in t seconds from now."""
         r = self.radius
-        rmin = min(p.r_left, p.r_right)
-        force = 2.0 * p.torque_limit / rmin  # both wheels at the torque limit (friction only brakes)
-        a_v = force * p._alpha * p.r_nom
-        a_w = p.l_true * force * p._beta * p.r_nom / p.l_nom
-        if p.scenario.uncertainty.varies:
-            a_v, a_w = 1.5 * a_v, 1.5 * a_w  # alpha and beta change during the chunk
-        d = (abs(p.v) + r * abs(p.w)) * t + 0.5 * (a_v + r * a_w) * t * t
-        sigma = p.scenario.slip.sigma
-        if sigma:  # the contact slips by a random fraction per wheel: 5 sigma, and the turn it causes
-            d *= 1.0 + 5.0 * sigma * (1.0 + r / p.l_true)
-        for push in p.scenario.pushes:
-            if push.at_s < p.t + t and push.at_s + push.duration_s > p.t:
-                d += abs(push.lateral_m_s) * t
+        if self._acc is None or self._varies:
+            rmin = min(p.r_left, p.r_right)
+            force = 2.0 * p.torque_limit / rmin  # both wheels at the torque limit (friction only brakes)
+            a_v = force * p._alpha * p.r_nom
+            a_w = p.l_true * force * p._beta * p.r_nom / p.l_nom
+            self._varies = p.scenario.uncertainty.varies
+            grow = 1.5 if self._varies else 1.0  # alpha and beta change during the chunk
+            sigma = p.scenario.slip.sigma  # the contact slips by a random fraction per wheel: 5 sigma
+            self._slip = 1.0 + 5.0 * sigma * (1.0 + r / p.l_true) if sigma else 1.0
+            self._acc = grow * (a_v + r * a_w)
+        d = ((abs(p.v) + r * abs(p.w)) * t + 0.5 * self._acc * t * t) * self._slip
+        pushes = p.scenario.pushes
+        if pushes:
+            for push in pushes:
+                if push.at_s < p.t + t and push.at_s + push.duration_s > p.t:
+                    d += abs(push.lateral_m_s) * t
         return SAFETY * d + 1e-6
 
     def _free_steps(self, p: Plant, k: int) -> int:
@@ -137,8 +147,6 @@ class ContactGuard:
             while j >= 1:
                 need = self._reach(p, j * h)
                 if self.budget >= need:
-                    self.budget -= need
-                    self.big_clear = self.budget >= self.big_reach
                     return j
                 j //= 2
             if attempt or self._skip > 0:

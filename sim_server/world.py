@@ -98,6 +98,10 @@ class Surroundings:
         # how far the transducers stand out of the body polygon (AMRISim's PatrolBot: 2.5 mm at the
         # front): a transducer pressed past a wall reads the minimum range, not what lies beyond it
         self._reach_out = self._protrusion()
+        # at rest against something the answers repeat: (pose, transducers) -> buried, pose -> touching
+        self._buried_at: tuple[tuple[float, float, float, tuple[int, ...]], np.ndarray] | None = None
+        self._touching_at: tuple[tuple[float, float, float], list[tuple[float, float]]] | None = None
+        self._last: tuple[tuple[float, float, float], tuple[Reading, ...]] | None = None  # pose, readings
         self.start = start_pose(sc, world.map)
         self._seed = seed
         self.reseed("")
@@ -139,6 +143,9 @@ class Surroundings:
     # ------------------------------------------------------------------------------- sonar
     def sonar(self, x: float, y: float, th: float, now: float) -> tuple[Reading, ...]:
         """The SIP's sonar readings at the true pose (m, rad) and firmware time `now` (s)."""
+        exact = self.model == "single" and not self.noise_m and self.per_sip is None
+        if exact and self._last is not None and self._last[0] == (x, y, th):
+            return self._last[1]  # a robot at rest reads what it read (one ray per transducer, no noise)
         pose = Pose(x, y, th)
         if self.model == "single":
             d = sonar_ranges(self.world, pose, self.layout, min_range=self.min_m, max_range=self.max_m,
@@ -158,7 +165,10 @@ class Surroundings:
         if buried is not None and buried.any():
             ranges = np.where(buried, self.min_m, ranges)
         units = np.rint(np.asarray(ranges) * self.units_per_m).astype(np.int64)
-        return tuple(zip(index, np.clip(units, 0, 0xFFFF).tolist(), strict=True))
+        out = tuple(zip(index, np.clip(units, 0, 0xFFFF).tolist(), strict=True))
+        if exact:
+            self._last = ((x, y, th), out)
+        return out
 
     def _protrusion(self) -> float:
         """The farthest any transducer lies outside the body polygon (m; 0 when all are inside)."""
@@ -178,6 +188,9 @@ class Surroundings:
         c = self.contact
         if self._reach_out <= 0.0 or (c.touch is None and c.budget >= self._reach_out):
             return None
+        key = (pose.x, pose.y, pose.theta, tuple(index))
+        if self._buried_at is not None and self._buried_at[0] == key:
+            return self._buried_at[1]
         rows = self.layout.ray_rows(pose, index)
         dx, dy = rows[:, 0] - pose.x, rows[:, 1] - pose.y
         length = np.hypot(dx, dy)
@@ -185,7 +198,9 @@ class Surroundings:
         n = len(index)
         rays = np.column_stack((np.full(n, pose.x), np.full(n, pose.y), dx / safe, dy / safe))
         hit = self.world.cast(rays, float(length.max()) + 1e-6).distance
-        return hit < length - 1e-9
+        buried = hit < length - 1e-9
+        self._buried_at = (key, buried)
+        return buried
 
     def _take(self, index: list[int]) -> list[int]:
         """All of `index`, or the next per_sip of them in turn (AMRISim's readings-per-packet cap)."""
@@ -205,9 +220,12 @@ class Surroundings:
         if self.bumpers is None:
             return 0
         if self.contact.touch is not None:
-            now = touching(self.world, self.body, Pose(x, y, th))
+            if self._touching_at is None or self._touching_at[0] != (x, y, th):
+                self._touching_at = ((x, y, th), [c.body for c in touching(self.world, self.body,
+                                                                           Pose(x, y, th))])
+            now = self._touching_at[1]
             if now:
-                points += [c.body for c in now]
+                points += now
             else:
                 self.contact.touch = None
         return self.bumpers.bits(points) if points else 0

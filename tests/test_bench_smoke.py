@@ -47,6 +47,14 @@ def test_world(capsys):
         r["brute_force"]["total"]["mean_ms"] / r["indexed"]["total"]["mean_ms"], rel=0.01)
     assert set(r["cell_sizes"]) == {"0.25", "0.4", "0.5", "1"} and r["target_met"] in (True, False)
     assert r["beam_sonar_ms"]["mean_ms"] > 0 and r["touching_ms"]["mean_ms"] > 0
+    # the emulator's own cycle, in the building and without a map, side by side
+    for case in ("rooms", "walls"):
+        e = r["emulator"][case]
+        assert e["cycles"] > 0 and e["with_map"]["mean_ms"] > e["no_map"]["mean_ms"] > 0
+        assert e["world"]["mean_ms"] == pytest.approx(e["with_map"]["mean_ms"] - e["no_map"]["mean_ms"],
+                                                      abs=2e-4)
+    assert r["emulator"]["rooms"]["contacts"] == 0  # the circles clear the rooms' desks
+    assert r["emulator_target_met"] in (True, False)
 
 
 @pytest.mark.slow
@@ -115,6 +123,13 @@ def test_fleet(capsys):
         assert row["hub_received"] > row["cycles"] * 5  # every controller's telemetry reached the hub
         assert 0 <= row["missed"] <= row["missed_with_startup"]
     assert r["max_robots_no_miss"] in (0, 1, 2)
+
+
+@pytest.mark.slow
+def test_fleet_in_the_building(capsys):
+    r = _bench(capsys, "fleet", "--quick", "--json", "--sizes", "2", "--duration", "1.5", "--map", "building")
+    row = r["per_n"][0]
+    assert r["map"] == "building" and row["robots"] == 2 and not row["errors"] and row["cycles"] >= 20
 
 
 @pytest.mark.slow

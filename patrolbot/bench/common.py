@@ -118,8 +118,10 @@ def thread_cpu() -> dict[int, tuple[str, float]]:
 class Emulator:
     """`patrolbot sim` as a separate process on 127.0.0.1 (ephemeral ports); `urls` after start."""
 
-    def __init__(self, robots: int = 1, lockstep: bool = False, scenario: str = "nominal") -> None:
+    def __init__(self, robots: int = 1, lockstep: bool = False, scenario: str = "nominal",
+                 world_map: str | None = None) -> None:
         self.robots, self.lockstep, self.scenario = robots, lockstep, scenario
+        self.world_map = world_map  # a map name or file every robot lives in (None: no map)
         self.proc: subprocess.Popen | None = None
         self.urls: list[str] = []
 
@@ -128,6 +130,8 @@ class Emulator:
                "--json", "--scenario", self.scenario]
         if self.lockstep:
             cmd.append("--lockstep")
+        if self.world_map is not None:
+            cmd += ["--map", self.world_map]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         deadline = time.monotonic() + START_TIMEOUT_S
         lines: list[str] = []

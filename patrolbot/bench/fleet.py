@@ -8,6 +8,11 @@ stale SIP, or a command later than 100 ms after its SIP). All N controllers star
 the same instant (a barrier), so their start-up work (Zenoh declarations, anchoring, the info
 record) piles into the first cycles: `missed` counts from the 11th cycle on, `missed_with_startup`
 from the first.
+
+With `--map` every robot lives in that map (`patrolbot sim --map`): its sonar in every SIP, the
+contact guard in its plant. `--map building` is the generated building of `bench world` (500 walls,
+60,000 scan points) with its RobotHome where the bench circle clears everything; every robot starts
+there (the robots do not see or touch each other).
 """
 
 from __future__ import annotations
@@ -88,9 +93,10 @@ def _worker(urls: list[str], dur: float, endpoint: str, start: Any, setup: Any, 
     out.put(res)
 
 
-def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1) -> dict[str, Any]:
+def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1,
+          world_map: str | None = None) -> dict[str, Any]:
     workers = max(1, min(workers, n))
-    with Emulator(robots=n) as emu:
+    with Emulator(robots=n, world_map=world_map) as emu:
         before = hub.count() or 0
         if workers == 1:
             t_go: list[tuple[float, float | None]] = []  # (monotonic, emulator CPU)
@@ -142,7 +148,18 @@ def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1) -> dict[
 
 
 def run(quick: bool = False, duration: float | None = None, sizes: list[int] | None = None,
-        workers: int | None = None, **_: Any) -> dict[str, Any]:
+        workers: int | None = None, world_map: str | None = None, **_: Any) -> dict[str, Any]:
+    if world_map == "building":
+        import tempfile
+
+        from .world import building_map_file
+
+        with tempfile.TemporaryDirectory(prefix="patrolbot-fleet-") as tmp:
+            path = os.path.join(tmp, "building.map")
+            building_map_file(path)
+            res = run(quick, duration, sizes, workers, path)
+        res["map"] = "building"
+        return res
     dur = duration or (QUICK_S if quick else DEFAULT_S)
     procs = workers or (1 if quick else max(1, os.cpu_count() or 1))
     plan = list(sizes or (QUICK_SIZES if quick else SIZES))
@@ -153,7 +170,7 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
         session = hub.session()
         try:
             for n in plan:
-                row = _step(n, dur, hub, session, procs)
+                row = _step(n, dur, hub, session, procs, world_map)
                 rows.append(row)
                 if row["missed"] == 0 and failures == 0:
                     best = n
@@ -164,7 +181,7 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
         finally:
             session.close()
     return {"max_robots_no_miss": best, "duration_s": dur, "cores": os.cpu_count(), "per_n": rows,
-            "sizes_tried": plan, "quick": quick, "workers": procs}
+            "sizes_tried": plan, "quick": quick, "workers": procs, "map": world_map}
 
 
 def table(res: dict[str, Any]) -> str:
@@ -176,6 +193,8 @@ def table(res: dict[str, Any]) -> str:
              r["emulator_cpu_share"],
              r["hub_received"]] for r in res["per_n"]]
     head = md_table(hdr, rows, "{:.3f}")
+    if res.get("map"):
+        head = f"every robot in the map {res['map']} (sonar and contact in the emulator):\n\n" + head
     if res.get("quick"):
         tried = ", ".join(str(n) for n in res.get("sizes_tried") or [r["robots"] for r in res["per_n"]])
         return (head + f"\n\n--quick: only N = {tried}, {res['duration_s']:g} s each -- a check that the "

@@ -10,6 +10,11 @@ on the machine does not count. The same calls on the same map run on the grid in
 brute-force world (one cell: every segment and point looked at), side by side, and for three cell
 sizes beside the default (0.4 m). Also: the parse and index build times, the beam model, the contact
 test at a wall.
+
+And what it costs the emulator itself: one emulated PatrolBot (firmware, plant and SIP) driven through
+its commands in the building, beside the same robot with no map, cycle by cycle: circles in the
+rooms, and drives from 2..30 cm off a wall (into it, along it, pushing against it). The difference is
+the world's real per-cycle cost: the SIP's 16 sonar readings and the contact guard in the plant.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from patrolbot.world import (
     make_map,
     nearest_obstacle,
     parse_map,
+    path_clearance,
     sonar_ranges,
     touching,
     travel_limit,
@@ -180,6 +186,83 @@ def _checksum(world: World, poses: list[Pose]) -> float:
     return total
 
 
+def circle_poses(x: float, y: float, radius: float = 1.5, n: int = 180) -> list[Pose]:
+    """A circle driven counter-clockwise from (x, y) heading +x (the fleet's bench circle)."""
+    out = []
+    for i in range(n + 1):
+        a = 2 * math.pi * i / n
+        out.append(Pose(x + radius * math.sin(a), y + radius * (1 - math.cos(a)), a))
+    return out
+
+
+def clear_circles(world: World, body: Body, n: int, seed: int, clearance_m: float = 0.05) -> list[Pose]:
+    """Up to n start poses in the rooms from which the bench circle (R 1.5 m) clears everything."""
+    rng = np.random.default_rng(seed)
+    out: list[Pose] = []
+    for _ in range(60 * n):
+        if len(out) >= n:
+            break
+        x = float(rng.integers(0, 12) * 5.0 + 2.5 + rng.uniform(-0.3, 0.3))
+        y = float(rng.integers(0, 8) * 5.0 + 1.0 + rng.uniform(-0.3, 0.3))
+        if path_clearance(world, body, circle_poses(x, y), clearance_m).ok:
+            out.append(Pose(x, y, 0.0))
+    return out
+
+
+def building_map_file(path: Any, seed: int = 1) -> Pose:
+    """Write the generated building as a .map file whose RobotHome starts a clear bench circle."""
+    from dataclasses import replace
+
+    m = scanned_building(seed)
+    world = World(m)
+    home = clear_circles(world, Body.from_points(PATROLBOT_BODY), 1, seed)[0]
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(format_map(replace(m, home=home)))
+    return home
+
+
+def _emulator_cycles(world: World, cases: dict[str, list[tuple[Pose, float, float]]],
+                     cycles: int) -> dict[str, dict[str, Any]]:
+    """Per case, drives of `cycles` SIP cycles (start pose, v m/s, w rad/s): the CPU time of each
+    cycle (commands, the firmware's integration, the SIP) with the map and without, side by side."""
+    from patrolbot.params import load_robot_params
+    from patrolbot.protocol.commands import Cmd, command_body, decode_command
+    from sim_server.firmware import Firmware
+    from sim_server.scenario import Scenario, with_start
+    from sim_server.world import Surroundings
+
+    params = load_robot_params("patrolbot")
+    clock = time.thread_time_ns
+
+    def cmd(c: int, v: int) -> Any:
+        return decode_command(command_body(c, v))
+
+    out: dict[str, dict[str, Any]] = {}
+    for name, drives in cases.items():
+        ms: dict[str, list[float]] = {"map": [], "none": []}
+        contacts = 0
+        for start, v, w in drives:
+            sc = with_start(Scenario(), (start.x, start.y, math.degrees(start.theta)))
+            fws = {"map": Firmware(params, sc, world=Surroundings(world, params, sc)),
+                   "none": Firmware(params, sc)}
+            for fw in fws.values():
+                fw.on_open(0.0)
+                fw.handle_command(cmd(Cmd.ENABLE, 1), 0.0)
+                fw.handle_command(cmd(Cmd.VEL, int(round(v * 1000))), 0.0)
+                fw.handle_command(cmd(Cmd.RVEL, int(round(math.degrees(w)))), 0.0)
+            for k in range(1, cycles + 1):
+                for key, fw in fws.items():
+                    t0 = clock()
+                    fw.advance(k * 0.1)
+                    fw.sip()
+                    ms[key].append((clock() - t0) / 1e6)
+            contacts += fws["map"].world.contact.contacts  # type: ignore[union-attr]
+        world_ms = [a - b for a, b in zip(ms["map"], ms["none"], strict=True)]
+        out[name] = {"cycles": len(world_ms), "with_map": _stats(ms["map"]), "no_map": _stats(ms["none"]),
+                     "world": _stats(world_ms), "contacts": contacts}
+    return out
+
+
 def run(quick: bool = False, **_: Any) -> dict[str, Any]:
     m = scanned_building()
     text = format_map(m)
@@ -214,6 +297,10 @@ def run(quick: bool = False, **_: Any) -> dict[str, Any]:
     wall = Pose(5.0 - body.front - 1e-4, 2.0, 0.0)  # resting against the first vertical wall
     touch_ms = _per_call_ms(lambda i: touching(world, body, wall), 50 if quick else 500)
     ratio = bf["total"]["mean_ms"] / max(indexed["total"]["mean_ms"], 1e-9)
+    rng = np.random.default_rng(11)
+    circles = [(p, 0.4, 0.4 / 1.5) for p in clear_circles(world, body, 4 if quick else 12, 7)]
+    drives = [(p, 0.3, float(rng.uniform(-0.4, 0.4))) for p in walls[: 8 if quick else 60]]
+    emu = _emulator_cycles(world, {"rooms": circles, "walls": drives}, 10 if quick else 40)
     return {
         "map": {"lines": len(m.lines), "points": len(m.points), "size_m": [60, 40], "file_bytes": len(text),
                 "parse_ms": round(parse_ms, 1)},
@@ -222,6 +309,7 @@ def run(quick: bool = False, **_: Any) -> dict[str, Any]:
         "speedup_brute_over_indexed": round(ratio, 1), "cell_sizes": cells,
         "beam_sonar_ms": _stats(beam_ms), "touching_ms": _stats(touch_ms),
         "target_ms": TARGET_MS, "target_met": indexed["total"]["mean_ms"] <= TARGET_MS,
+        "emulator": emu, "emulator_target_met": emu["rooms"]["world"]["mean_ms"] <= TARGET_MS,
     }
 
 
@@ -240,6 +328,14 @@ def table(res: dict[str, Any]) -> str:
                       for k, v in res["cell_sizes"].items()], spec="{:.4f}")
     m, ix = res["map"], res["index"]
     verdict = "met" if res["target_met"] else "NOT met"
+    emu = res["emulator"]
+    erows = [[label, e["cycles"], e["no_map"]["mean_ms"], e["with_map"]["mean_ms"], e["world"]["mean_ms"],
+              e["world"]["p50_ms"], e["world"]["p99_ms"], e["contacts"]]
+             for label, e in (("circles in the rooms", emu["rooms"]),
+                              ("drives from 2-30 cm off a wall", emu["walls"]))]
+    etable = md_table(["emulated PatrolBot", "cycles", "no map ms", "in the building ms", "world ms (mean)",
+                       "p50", "p99", "contacts"], erows, spec="{:.4f}")
+    everdict = "met" if res["emulator_target_met"] else "NOT met"
     return (f"map: {m['lines']} lines, {m['points']} points, {m['size_m'][0]} x {m['size_m'][1]} m "
             f"(generated; a {m['file_bytes'] // 1024} KiB .map file, parsed in {m['parse_ms']} ms); index: "
             f"{ix['cells']} cells of {ix['cell_m']:.2f} m, built in {ix['build_ms']} ms. "
@@ -247,4 +343,7 @@ def table(res: dict[str, Any]) -> str:
             f"brute force / index: {res['speedup_brute_over_indexed']}x; target {res['target_ms']} ms a "
             f"cycle (mean, in the rooms): {verdict}\n\n{cells}\n\n"
             f"beam sonar (16 transducers x 7 rays): {res['beam_sonar_ms']['mean_ms']} ms; "
-            f"contact test at a wall (touching): {res['touching_ms']['mean_ms']} ms")
+            f"contact test at a wall (touching): {res['touching_ms']['mean_ms']} ms\n\n"
+            f"The emulator's own CPU time per 100 ms cycle (commands, integration, SIP), one robot with "
+            f"the map and without, cycle by cycle; world = the difference (sonar and contact):\n\n"
+            f"{etable}\n\ntarget {res['target_ms']} ms of world a cycle (mean, in the rooms): {everdict}")

@@ -48,6 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "parallel (default: the number of cores)")
     p.add_argument("--repeats", type=int, metavar="K",
                    help="lockstep: runs per condition (median; default 3)")
+    p.add_argument("--map", metavar="NAME|FILE|building",
+                   help="fleet: every robot in this map (a name under maps/, a .map file, or 'building': "
+                        "the generated building of bench world, 500 walls and 60,000 scan points)")
     p.set_defaults(func=run)
 
 
@@ -71,6 +74,16 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
         if not 1 <= args.workers <= 64:
             raise UsageError(f"--workers must be 1..64, got {args.workers}")
         opts["workers"] = args.workers
+    if getattr(args, "map", None) is not None:
+        if args.map != "building":
+            from ..paths import resolve_config
+            from ..world import read_map
+
+            path = resolve_config("maps", args.map, (".map",)).resolve()
+            read_map(path)  # a malformed map fails now (78), not in the emulator's process
+            opts["world_map"] = str(path)
+        else:
+            opts["world_map"] = "building"
     if args.repeats is not None:
         if not 1 <= args.repeats <= 50:
             raise UsageError(f"--repeats must be 1..50, got {args.repeats}")
