@@ -215,3 +215,22 @@ def test_a_scenario_given_by_its_absolute_path(tmp_path):
     short.write_text(SHORT)
     plan = plan_run("sim://", short, scenario=str(sc))
     assert plan.scenario is not None and plan.scenario.name == "lab"
+
+
+@pytest.mark.parametrize("which", ["FULL", "EXTRAS"])
+def test_maps_with_the_constructs_of_arias_and_amrisims_load_in_the_emulator(which, tmp_path):
+    # the header constructs of AMRISim's AMROffice.map (FULL) and ARIA's columbia.map (EXTRAS): the
+    # emulator reads the file, starts at its RobotHome and its sonar sees its walls
+    import test_world_mapfile as fixtures
+
+    path = tmp_path / f"{which.lower()}.map"
+    path.write_text(getattr(fixtures, which))
+    simlink.register()
+    with Robot("sim://", transport_options={"world_map": load_map(str(path))}) as rob:
+        st = rob.next_state(timeout=2.0)
+        home = load_map(str(path)).home
+        assert home is not None and (st.truth.x, st.truth.y, st.truth.theta) == pytest.approx(
+            (home.x, home.y, home.theta))
+        assert sorted(st.sonar) == list(range(16)) and all(0.1 <= d <= 5.0 for d in st.sonar.values())
+        if which == "FULL":  # inside the 6 x 4 m walls: every ray meets something
+            assert max(st.sonar.values()) < 5.0
