@@ -40,8 +40,9 @@ SAFETY = 1.1  # on the bound of how far a body point can travel
 
 
 def grown(body: Body, by_m: float) -> tuple[Body, float]:
-    """The body scaled about its centre so that every edge moves out by at least `by_m`, and the
-    most any point moves out (the grown body lies within that distance of the body)."""
+    """The body scaled about its centre so that every edge moves out by at least `by_m` (for a convex
+    polygon, as every robot's of the family is), and the most any point moves out (the grown body
+    lies within that distance of the body)."""
     pts = body.points
     nrm = body.normals
     # the distance from the centre to each edge's line (the polygon contains the centre)
