@@ -234,3 +234,13 @@ def test_maps_with_the_constructs_of_arias_and_amrisims_load_in_the_emulator(whi
         assert sorted(st.sonar) == list(range(16)) and all(0.1 <= d <= 5.0 for d in st.sonar.values())
         if which == "FULL":  # inside the 6 x 4 m walls: every ray meets something
             assert max(st.sonar.values()) < 5.0
+
+
+def test_a_sweep_runs_every_job_in_the_map():
+    from patrolbot.service import sweep as sw
+
+    spec = sw.SweepSpec([sw.parse_param("delay_ms=0,20")], map="/maps/lab.map", start=(1.0, 2.0, 90.0))
+    jobs = [sw.job_for(spec, i, pt) for i, pt in enumerate(sw.points(spec))]
+    assert [j["map"] for j in jobs] == ["/maps/lab.map"] * 2
+    assert jobs[0]["start"] == pytest.approx((1.0, 2.0, math.pi / 2))  # the run plan's radians
+    assert sw.job_for(sw.SweepSpec([]), 0, {})["map"] is None
