@@ -95,10 +95,11 @@ def test_cycle(capsys):
     assert r["cycles"] >= 15
     conds = r["conditions"]
     assert set(conds) == {"zenoh+mcap", "zenoh", "none", "zenoh+mcap+sonar"}
-    # in a map every SIP carries the sonar: state/sonar and viz/sonar every cycle, nothing else more
+    # in a map every SIP carries the sonar: state/sonar and viz/sonar every cycle; none without one
     per = {k: conds[k]["records_per_cycle"] for k in ("zenoh+mcap", "zenoh+mcap+sonar")}
-    assert per["zenoh+mcap+sonar"]["records"] == pytest.approx(per["zenoh+mcap"]["records"] + 2, abs=0.2)
-    assert per["zenoh+mcap+sonar"]["bytes"] > per["zenoh+mcap"]["bytes"]
+    assert per["zenoh+mcap"]["sonar_records"] == 0
+    assert per["zenoh+mcap+sonar"]["sonar_records"] == pytest.approx(2.0, abs=0.01)
+    assert per["zenoh+mcap+sonar"]["bytes"] > per["zenoh+mcap"]["bytes"] + 1500  # 16 readings and points
     assert conds["zenoh+mcap"]["cpu_ms_p50"] == r["cpu_ms_p50"]
     assert conds["none"]["cpu_ms_mean"] < conds["zenoh+mcap"]["cpu_ms_mean"]  # telemetry costs something
     split = conds["zenoh+mcap"]["threads_ms"]  # per thread: the loop's, the Zenoh sink's, zenoh's own

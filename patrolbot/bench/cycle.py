@@ -84,15 +84,17 @@ def _stats(log: Any, split: _ThreadSplit) -> dict[str, Any]:
 
 
 def _records_per_cycle(path: str) -> dict[str, float]:
-    """Records and bytes a cycle in a log (per state/odom record)."""
+    """Records and bytes a cycle in a log (per state/odom record), and of them the sonar's."""
     from ..telemetry.mcap_log import iter_log
 
-    n = size = cycles = 0
+    n = size = cycles = sonar = 0
     for m in iter_log(path):
         n += 1
         size += len(m.data)
         cycles += m.topic.endswith("/state/odom")
-    return {"records": round(n / max(cycles, 1), 2), "bytes": round(size / max(cycles, 1))}
+        sonar += m.topic.endswith(("/state/sonar", "/viz/sonar"))
+    per = max(cycles, 1)
+    return {"records": round(n / per, 2), "bytes": round(size / per), "sonar_records": round(sonar / per, 2)}
 
 
 def run(quick: bool = False, duration: float | None = None, **_: Any) -> dict[str, Any]:
