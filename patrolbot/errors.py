@@ -5,6 +5,7 @@ knows nothing about exit codes.
 
     PatrolbotError
     ├── ConfigError          a configuration file or value is invalid
+    │   └── PathBlocked      a planned path does not keep the protective clearance from the map
     ├── UsageError           a command-line value or robot string is invalid
     ├── IOFailure            a file could not be read or written
     ├── Cancelled            a run was cancelled on request (cmd/cancel)
@@ -30,6 +31,10 @@ class PatrolbotError(Exception):
 
 class ConfigError(PatrolbotError):
     """A configuration file or value is invalid (names the file, key and what was expected)."""
+
+
+class PathBlocked(ConfigError):
+    """A planned path does not clear the map by the protective clearance (refused before it runs)."""
 
 
 class UsageError(PatrolbotError):

@@ -24,6 +24,7 @@ from .amrisim_loop import LoopSchedule
 from .plant import ROT_HEAD, Plant
 from .scenario import Scenario
 from .timing import CommandTiming
+from .world import Surroundings
 
 _TH_UNITS = 4096 / (2 * math.pi)  # THPOS units per radian (spec 4.4: true 2 pi / 4096)
 _I32 = 1 << 32
@@ -60,11 +61,15 @@ class Firmware:
     """An ARCOS microcontroller (the PatrolBot's uARCS and its kin) driving the emulated plant;
     the robot model is its parameter set."""
 
-    def __init__(self, params: RobotParams, scenario: Scenario | None = None, seed: int = 0):
+    def __init__(self, params: RobotParams, scenario: Scenario | None = None, seed: int = 0,
+                 world: Surroundings | None = None):
+        """`world`: the robot in a map (its sonar, bump ring and contact); None: no map."""
         self.params = params
         self.scenario = scenario or Scenario()
         self.seed = self.scenario.seed if self.scenario.seed is not None else seed
-        self.plant = Plant(params, self.scenario, self.seed)
+        self.world = world
+        self.plant = Plant(params, self.scenario, self.seed, start=None if world is None else world.start,
+                           contact=None if world is None else world.contact)
         self.timing = CommandTiming.from_config(self.scenario.timing, params.firmware)
         if self.timing.stage_motion:
             f = getattr(self.scenario, "faults", None)
@@ -92,6 +97,8 @@ class Firmware:
     def reset(self) -> None:
         """Power-on state: at rest, odometry 0,0,0, settings from flash, streams off."""
         self.plant.reset()
+        if self.world is not None:
+            self.world.reset()
         self.now = 0.0
         self._queue: list[tuple[float, int, CommandPacket]] = []
         self._seq = 0
@@ -129,7 +136,9 @@ class Firmware:
         self.encoder_mode = 0
         self.simstat_mode = 0
         self.sim_truth_on = False  # SIM_TRUTH 1: the SimTruth extension packet after every SIP
-        self.sonar_enabled = False
+        # In a map the sonar is on from OPEN (as AMRISim and ARCOS start it); without one there is
+        # nothing to echo and the SIP carries no readings until SONAR 1 sets the flags.
+        self.sonar_enabled = self.world is not None
         self._apply_ramps()
 
     def _apply_ramps(self) -> None:
@@ -143,6 +152,8 @@ class Firmware:
         self._rng_latency = random.Random(f"{self.seed}-latency-{tag}")
         self.plant.reseed(tag)
         self._start_loop(tag)
+        if self.world is not None:
+            self.world.reseed(tag)
 
     def on_open(self, t: float) -> None:
         """OPEN: the servers start with the motors disabled (spec 2.1)."""
@@ -324,7 +335,7 @@ class Firmware:
 
     def _sim_reset(self) -> None:
         p = self.plant
-        sx, sy, sth = self.scenario.start_pose
+        sx, sy, sth = self.plant.start
         p.set_truth(sx, sy, math.radians(sth))
         p.v = p.w = p.sp_v = p.sp_w = 0.0
         p.int_left = p.int_right = 0.0
@@ -414,6 +425,11 @@ class Firmware:
         flags = (1 if p.motors_enabled else 0) | (0x20 if self.estop_pressed else 0)
         if self.sonar_enabled:
             flags |= 0x1E
+        sonar: tuple[tuple[int, int], ...] = ()
+        if self.world is not None:  # what the robot senses where it truly is
+            stall |= self.world.bumper_bits(p.x, p.y, p.th)
+            if self.sonar_enabled:
+                sonar = self.world.sonar(p.x, p.y, p.th, self.now)
         rotvel = math.degrees((vr - vl) / 2000.0 / p.l_nom) * 10.0
         th = self._th_units(p.oth)
         if self.timing.whole_degrees:
@@ -431,7 +447,7 @@ class Firmware:
             control=self._th_units(self.heading_setpoint),
             flags=flags,
             compass=0,
-            sonar=(),
+            sonar=sonar,
             grip_state=0,
             anport=0,
             analog=0,
@@ -484,7 +500,8 @@ class Firmware:
             return None
         x, y, th = self.truth
         v, w = self.truth_velocity
-        return SimTruth(int(round(self.now * 1e6)) & 0xFFFFFFFF, x, y, th, v, w)
+        return SimTruth(int(round(self.now * 1e6)) & 0xFFFFFFFF, x, y, th, v, w,
+                        in_map=self.world is not None)
 
     def _simstat(self) -> SimStat:
         x, y, th = self.truth

@@ -145,6 +145,13 @@ TRANSFORM_KEYS = frozenset({"editable", "showLabel", "labelSize", "axisScale", "
 POSE_TOPIC_KEYS = frozenset({"visible", "frameLocked", "type", "axisScale", "arrowScale", "color",
                              "showCovariance", "covarianceColor"})
 POSE_TYPES = frozenset({"axis", "arrow"})
+# point clouds: LayerSettingsPointExtension (pointExtensionUtils.ts) = BaseSettings + ColorModeSettings
+POINT_TOPIC_KEYS = frozenset({"visible", "frameLocked", "pointSize", "pointShape", "cubeSize", "decayTime",
+                              "colorMode", "flatColor", "colorField", "gradient", "colorMap", "explicitAlpha",
+                              "minValue", "maxValue"})
+POINT_SHAPES = frozenset({"circle", "square", "cube"})
+COLOR_MODES = frozenset({"flat", "gradient", "colormap", "rgb", "rgba", "rgba-fields"})
+COLOR_MAPS = frozenset({"turbo", "rainbow"})
 
 
 # ---- a log file, read as the viewer reads it ---------------------------------------------------

@@ -48,6 +48,14 @@ def test_world(capsys):
         r["brute_force"]["total"]["mean_ms"] / r["indexed"]["total"]["mean_ms"], rel=0.01)
     assert set(r["cell_sizes"]) == {"0.25", "0.4", "0.5", "1"} and r["target_met"] in (True, False)
     assert r["beam_sonar_ms"]["mean_ms"] > 0 and r["touching_ms"]["mean_ms"] > 0
+    # the emulator's own cycle, in the building and without a map, side by side
+    for case in ("rooms", "walls"):
+        e = r["emulator"][case]
+        assert e["cycles"] > 0 and e["with_map"]["mean_ms"] > e["no_map"]["mean_ms"] > 0
+        assert e["world"]["mean_ms"] == pytest.approx(e["with_map"]["mean_ms"] - e["no_map"]["mean_ms"],
+                                                      abs=2e-4)
+    assert r["emulator"]["rooms"]["contacts"] == 0  # the circles clear the rooms' desks
+    assert r["emulator_target_met"] in (True, False)
 
 
 @pytest.mark.slow
@@ -87,7 +95,12 @@ def test_cycle(capsys):
     assert 0 < r["main_thread_ms_p50"] <= r["cpu_ms_p50"] + 0.5
     assert r["cycles"] >= 15
     conds = r["conditions"]
-    assert set(conds) == {"zenoh+mcap", "zenoh", "none"}
+    assert set(conds) == {"zenoh+mcap", "zenoh", "none", "zenoh+mcap+sonar"}
+    # in a map every SIP carries the sonar: state/sonar and viz/sonar every cycle; none without one
+    per = {k: conds[k]["records_per_cycle"] for k in ("zenoh+mcap", "zenoh+mcap+sonar")}
+    assert per["zenoh+mcap"]["sonar_records"] == 0
+    assert per["zenoh+mcap+sonar"]["sonar_records"] == pytest.approx(2.0, abs=0.01)
+    assert per["zenoh+mcap+sonar"]["bytes"] > per["zenoh+mcap"]["bytes"] + 1500  # 16 readings and points
     assert conds["zenoh+mcap"]["cpu_ms_p50"] == r["cpu_ms_p50"]
     assert conds["none"]["cpu_ms_mean"] < conds["zenoh+mcap"]["cpu_ms_mean"]  # telemetry costs something
     split = conds["zenoh+mcap"]["threads_ms"]  # per thread: the loop's, the Zenoh sink's, zenoh's own
@@ -128,6 +141,13 @@ def test_fleet(capsys):
         assert row["hub_received"] > row["cycles"] * 5  # every controller's telemetry reached the hub
         assert 0 <= row["missed"] <= row["missed_with_startup"]
     assert r["max_robots_no_miss"] in (0, 1, 2)
+
+
+@pytest.mark.slow
+def test_fleet_in_the_building(capsys):
+    r = _bench(capsys, "fleet", "--quick", "--json", "--sizes", "2", "--duration", "1.5", "--map", "building")
+    row = r["per_n"][0]
+    assert r["map"] == "building" and row["robots"] == 2 and not row["errors"] and row["cycles"] >= 20
 
 
 @pytest.mark.slow

@@ -102,13 +102,20 @@ def test_keys_are_those_of_lichtblicks_panel_configs(follow_s):
             for s in cfg["paths"]:
                 assert set(s) <= viewer.PLOT_PATH_KEYS, pid
                 assert s["timestampMethod"] in viewer.TIMESTAMP_METHODS, pid
-    scene = doc["configById"]["3D!scene"]
-    # axisSize is the Foxglove app's spelling of Lichtblick's axisScale (both kept)
-    assert set(scene["scene"]["transforms"]) <= viewer.TRANSFORM_KEYS | {"axisSize"}
-    for topic, tcfg in scene["topics"].items():
-        if schema_for_stream(topic.split("/", 2)[2]) == "foxglove.PoseInFrame":
-            assert set(tcfg) <= viewer.POSE_TOPIC_KEYS and tcfg["type"] in viewer.POSE_TYPES, topic
-            assert len(tcfg["arrowScale"]) == 3
+    for pid in ("3D!scene", "3D!map"):
+        scene = doc["configById"][pid]
+        # axisSize is the Foxglove app's spelling of Lichtblick's axisScale (both kept)
+        assert set(scene["scene"]["transforms"]) <= viewer.TRANSFORM_KEYS | {"axisSize"}
+        assert "axisScale" in scene["scene"]["transforms"], pid
+        for topic, tcfg in scene["topics"].items():
+            schema = schema_for_stream(topic.split("/", 2)[2])
+            if schema == "foxglove.PoseInFrame":
+                assert set(tcfg) <= viewer.POSE_TOPIC_KEYS and tcfg["type"] in viewer.POSE_TYPES, topic
+                assert len(tcfg["arrowScale"]) == 3
+            elif schema == "foxglove.PointCloud":
+                assert set(tcfg) <= viewer.POINT_TOPIC_KEYS, topic
+                assert tcfg["pointShape"] in viewer.POINT_SHAPES and tcfg["colorMode"] in viewer.COLOR_MODES
+                assert tcfg.get("colorMap", "turbo") in viewer.COLOR_MAPS, topic
 
 
 def test_the_plots_draw_on_a_log_file_and_the_live_layout_says_it_is_for_live():
@@ -158,7 +165,8 @@ def test_keys_are_spelled_as_the_sdk_layout_model_spells_them():
             assert set(cfg["layers"]["grid"]) <= keys(fl.BaseRendererGridLayerSettings)
             per_schema = {"foxglove.PosesInFrame": fl.BaseRendererPosesTopicSettings,
                           "foxglove.PoseInFrame": fl.BaseRendererPoseTopicSettings,
-                          "foxglove.SceneUpdate": fl.BaseRendererSceneUpdateTopicSettings}
+                          "foxglove.SceneUpdate": fl.BaseRendererSceneUpdateTopicSettings,
+                          "foxglove.PointCloud": fl.BaseRendererPointCloudTopicSettings}
             for topic, tcfg in cfg["topics"].items():
                 cls = per_schema[schema_for_stream(topic.split("/", 2)[2])]
                 assert set(tcfg) <= keys(cls), topic

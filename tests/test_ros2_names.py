@@ -20,6 +20,7 @@ NOTES_HASHES = {
     "sensor_msgs/msg/BatteryState": "RIHS01_4bee5dfce981c98faa6828b868307a0a73f992ed0789f374ee96c8f840e69741",
     "diagnostic_msgs/msg/DiagnosticArray":
         "RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e",
+    "sensor_msgs/msg/PointCloud2": "RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5",
 }
 # not in the notes: the values several independent rmw_zenoh-compatible code bases hard-code
 # (found in the public code index); rosbags computes the same
@@ -33,6 +34,8 @@ OTHER_HASHES = {
     # the footprint: as a C type table, a Go constant table and a Rust code generator each hard-code it
     "geometry_msgs/msg/PolygonStamped":
         "RIHS01_b7cf07932f1523d4b4088075945c1a0141f7cd21da87cc940fc61652e9138b46",
+    # quoted from `ros2 topic info -v` of rviz subscribing /map, and hard-coded by several code bases
+    "nav_msgs/msg/OccupancyGrid": "RIHS01_8d348150c12913a31ee0ec170fbf25089e4745d17035792a1ba94d6f0bc0cfc7",
 }
 
 

@@ -17,7 +17,15 @@ import pytest
 from helpers_pty import PtyProcess
 from helpers_serve import RID, Emulator, ServiceThread, wait_until
 
-from patrolbot.app.teleop import STATUS_LINES, KeyDecoder, Limits, TeleopCore, effective_limits, status_lines
+from patrolbot.app.teleop import (
+    STATUS_LINES,
+    KeyDecoder,
+    Limits,
+    TeleopCore,
+    effective_limits,
+    protection_line,
+    status_lines,
+)
 from patrolbot.app.teleop import Status as TStatus
 from patrolbot.protocol.commands import Cmd
 
@@ -71,10 +79,20 @@ def test_limits_only_tighten_and_the_status_line_shows_units():
     assert "v   +50 mm/s" in lines[0] and "measured  v   +48 mm/s" in lines[0] and "°/s" in lines[0]
     assert lines[1] == "motors OFF  e-stop button PRESSED  batt 12.9 V  link serve: connected 10.0 Hz"
     assert lines[2] == "state     driving; hold a key (dead man 0.5 s)"
-    assert (lines[3] + lines[4]).replace("message   ", "", 1) == note
+    assert lines[3] == "protect   -"  # the protective layer's status not known yet
+    assert (lines[4] + lines[5]).replace("message   ", "", 1) == note
     c.tick(1.0)  # released: the dead man says so
     assert status_lines(c, st, 80)[2] == "state     dead man: no key for 0.5 s, stopped"
     assert all(len(line) <= 39 for line in status_lines(c, TStatus(), 40))
+
+
+def test_the_protection_line_fits_and_says_why():
+    st = TStatus(protection={"enabled": True, "limit": "stop", "cause": "obstacle 0.24 m ahead (sonar 3, 4)",
+                             "wanted_m_s": 0.3, "allowed_m_s": 0.0, "latched": False, "clearance_m": 0.25})
+    line = protection_line(st, 80)
+    assert line == "protect   STOP 0.00 of 0.30 m/s: obstacle 0.24 m ahead (sonar 3, 4)"
+    assert len(protection_line(st, 40)) <= 39
+    assert protection_line(TStatus(), 80) == "protect   -"
 
 
 # ---- the real command in a pty on the emulator --------------------------------------------------
@@ -113,6 +131,8 @@ def test_drive_release_and_quit_on_the_emulator(emulator):
         assert emulator.truth()[0] - x0 > 0.3
         term.wait_for(r"measured  v\s+\+\d+ mm/s")
         term.wait_for(r"motors on  e-stop button released  batt \d+\.\d V  link connected")
+        # the protective layer's line: no echo, nothing limits
+        term.wait_for(r"protect   on   ahead -   behind -")
         # release: the dead man stops it (0.5 s) and the status line says so
         t_release = time.monotonic()
         assert wait_until(lambda: _speed(emulator) < 0.005, 3.0), emulator.speed()
@@ -172,6 +192,7 @@ def test_through_serve_on_zenoh(emulator):
         assert 0.25 < _speed(emulator) < 0.32, emulator.speed()
         term.wait_for(r"link serve: connected")
         term.wait_for(r"measured  v\s+\+\d+ mm/s")
+        term.wait_for(r"protect   on   ahead -")  # serve's protective layer, from its state/link
         assert wait_until(lambda: _speed(emulator) < 0.005, 3.0)  # released: stopped
         term.send("w")
         _hold(term, "k", 1.0)

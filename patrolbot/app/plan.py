@@ -36,20 +36,23 @@ from typing import Any
 from controller.gains import LAW_GAINS, Gains
 from controller.laws import LAW_NAMES, law_gains
 from controller.trajectory import Reference, RobotLimits, check_fits, load_trajectory
-from sim_server.scenario import Scenario, load_scenario
+from sim_server.scenario import Scenario, load_scenario, with_start
+from sim_server.world import scenario_map, start_pose
 
 from ..driver.options import RobotOptions
 from ..errors import ConfigError, UsageError
 from ..params import DEFAULT_MODEL, RobotParams, load_robot_params
 from ..paths import resolve_config
 from ..transport import RobotAddress, parse_robot
+from ..world import WorldMap, load_map
 from . import simlink
 from .loop import LoopConfig
-from .preflight import Bounds, check_reference
+from .obstacle import parse_on_obstacle
+from .preflight import Bounds, check_path, check_reference
 
 # The request fields only an in-process emulator (sim://) can honour, and the flag that sets each:
 # the one place that says so, for the command line and the Python call alike.
-SIM_ONLY: dict[str, str] = {"scenario": "--scenario", "sim_overrides": "--set"}
+SIM_ONLY: dict[str, str] = {"scenario": "--scenario", "sim_overrides": "--set", "start": "--start"}
 DEFAULT_PARAMS = DEFAULT_MODEL  # the emulated model on sim:// when neither ?model= nor the scenario names one
 
 
@@ -85,6 +88,16 @@ class RunRequest:
     attachments: Sequence[str | os.PathLike[str]] = ()  # more files to attach to the log
     bounds: Bounds | None = None  # plausibility bounds of the trajectory (None: not checked)
     speed_limits: tuple[float, float] | None = None  # tighter than the robot's, for the trajectory
+    # the map the robot is in: a name under configs/maps/ or a .map path; on sim:// the emulator
+    # runs in it (instead of the scenario's world.map); None: the scenario's map, or none
+    map: str | os.PathLike[str] | None = None
+    start: tuple[float, float, float] | None = None  # sim:// only: x m, y m, heading RADIANS in the map
+    protect: bool | None = None  # the protective layer: None = the robot file's (on); False = off
+    clearance_m: float | None = None  # the layer's stop distance; None = the robot file's (0.25 m)
+    on_obstacle: str = "abort"  # an obstacle in the way: "abort" the run, or "wait:S" seconds for it
+    # where a real robot stands in `map` (x m, y m, heading RADIANS): with it, the planned path is
+    # checked against the map before anything moves (on sim:// the emulator's start is known)
+    map_pose: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,6 +112,7 @@ class RunPlan:
     address: RobotAddress | None  # parsed once (sim://SCENARIO when a scenario was asked for)
     options: RobotOptions  # the driver's settings: lockstep, reconnect, timeouts, the loaded scenario
     scenario: Scenario | None  # sim:// only: loaded once, overrides applied, handed to the emulator
+    world_map: WorldMap | None  # the map (RunRequest.map, or on sim:// the scenario's), loaded once
     params: RobotParams | None
     reference: Reference
     trajectory_source: Path | None  # the file it came from (None: given as a Reference)
@@ -111,6 +125,8 @@ class RunPlan:
     bounds: Bounds | None
     log_path: Path | None
     files: tuple[Path, ...]  # the configuration files the run reads (the log's attachments)
+    # where a real robot stood in `map` at the start (RunRequest.map_pose, checked): the run's map -> odom
+    map_pose: tuple[float, float, float] | None = None
 
     @property
     def is_sim(self) -> bool:
@@ -148,7 +164,8 @@ def build_plan(req: RunRequest) -> RunPlan:
     loop = LoopConfig(settle_s=req.settle_s, initial_error=ie, pose_source=req.pose_source,
                       command=req.command, anchor=req.anchor, stale_s=req.stale_s, late_s=req.late_s,
                       resume_s=req.resume_s, predict=mode, predict_prior_s=prior,
-                      end_hold=req.controller == "smc")  # the paper's variants and Kanayama: as printed
+                      end_hold=req.controller == "smc",  # the paper's variants and Kanayama: as printed
+                      obstacle_wait_s=parse_on_obstacle(req.on_obstacle))
     loop.check()
     limits = _limits(params, req.speed_limits)
     if isinstance(req.trajectory, Reference):
@@ -165,20 +182,42 @@ def build_plan(req: RunRequest) -> RunPlan:
     if req.gains is None or isinstance(req.gains, str | os.PathLike):
         files.append(resolve_config("controllers", req.gains or LAW_GAINS[req.controller][1]))
     transport_options: dict[str, object] = {}
+    world_map, map_file = _world_map(req.map)
     if scenario is not None:
         if scenario.source:
             files.append(Path(scenario.source))
+        if req.start is not None:
+            scenario = with_start(scenario, _start_deg(req.start))
+        if world_map is None:
+            map_file = scenario.map_path()
+            world_map = scenario_map(scenario)
+        else:  # the map asked for replaces the scenario's (so the plan's scenario says which it is)
+            scenario = replace(scenario, world=replace(scenario.world, map=str(map_file)))
         transport_options["scenario"] = scenario
+        if world_map is not None:
+            transport_options["world_map"] = world_map
+    if map_file is not None:
+        files.append(map_file)
     if params is not None and not isinstance(req.robot_params, RobotParams) and params.sources.get("file"):
         files.append(Path(params.sources["file"]))
+    map_pose = _map_pose_of(req, scenario, world_map)
+    if map_pose is not None and world_map is not None:
+        # on sim:// the body the emulator moves; else the robot's, when the plan knows its model
+        # (a model learnt at connect is checked then, `at_connect`)
+        body = emulated if emulated is not None else params
+        if body is not None:
+            _check_path(ref, loop, world_map, map_pose, body, req.protect, req.clearance_m,
+                        str(source or ref.name))
     files += [Path(a) for a in req.attachments or ()]
     lockstep = is_sim if req.realtime is None else not req.realtime
     options = _robot_options(req, params, lockstep, transport_options)
-    return RunPlan(address=address, options=options, scenario=scenario, params=params, reference=ref,
+    return RunPlan(address=address, options=options, scenario=scenario, world_map=world_map,
+                   params=params, reference=ref,
                    trajectory_source=source, controller=req.controller, gains=gains, loop=loop,
                    realtime=req.realtime, predict=req.predict, speed_limits=req.speed_limits,
                    bounds=req.bounds, log_path=None if req.log_path is None else Path(req.log_path),
-                   files=tuple(dict.fromkeys(files)))
+                   files=tuple(dict.fromkeys(files)),
+                   map_pose=None if req.map_pose is None else _map_pose(req.map_pose))
 
 
 def _sim_scenario(req: RunRequest, address: RobotAddress) -> tuple[Scenario, RobotParams]:
@@ -197,12 +236,17 @@ def at_connect(plan: RunPlan, params: RobotParams, config: object = None) -> Loo
     """What a plan takes from the robot it was opened on, before the first command: the reference
     checked against that robot's limits (its parameter set, with its CONFIG's current maxima and
     ramps: ConfigError naming its model), and when the plan did not know the model, the predictor's
-    default from the robot's own file. -> the loop settings to run with."""
+    default from the robot's own file and, in a map, the planned path against its body
+    (PathBlocked). -> the loop settings to run with."""
     limits = _limits(params, plan.speed_limits, config)
     assert limits is not None
-    check_fits(plan.reference, limits, str(plan.trajectory_source or plan.reference.name))
+    where = str(plan.trajectory_source or plan.reference.name)
+    check_fits(plan.reference, limits, where)
     if plan.params is not None:
         return plan.loop
+    if plan.world_map is not None and plan.map_pose is not None:
+        _check_path(plan.reference, plan.loop, plan.world_map, plan.map_pose, params, plan.options.protect,
+                    plan.options.protect_clearance_m, where)
     mode, prior = predict_mode(plan.controller, plan.predict, params)
     return replace(plan.loop, predict=mode, predict_prior_s=prior)
 
@@ -239,6 +283,54 @@ def _address(req: RunRequest) -> RobotAddress | None:
     return address
 
 
+def _world_map(name: str | os.PathLike[str] | None) -> tuple[WorldMap | None, Path | None]:
+    """The map RunRequest.map names, read once (ConfigError naming the file and line), and its file."""
+    if name is None:
+        return None, None
+    path = resolve_config("maps", name, (".map",))
+    return load_map(path), path
+
+
+def _map_pose_of(req: RunRequest, scenario: Scenario | None,
+                 world_map: WorldMap | None) -> tuple[float, float, float] | None:
+    """Where the robot stands in the map at the start (x m, y m, heading rad): the emulator's start
+    on sim://, RunRequest.map_pose for a real robot; None without a map or a pose."""
+    if world_map is None:
+        return None
+    if req.map_pose is not None and scenario is not None:
+        raise UsageError("--map-pose is for a real robot; on sim:// the emulator starts where --start "
+                         "(or the map's RobotHome) says")
+    if scenario is not None:
+        x, y, deg = start_pose(scenario, world_map)
+        return x, y, math.radians(deg)
+    return None if req.map_pose is None else _map_pose(req.map_pose)
+
+
+def _check_path(ref: Reference, loop: LoopConfig, world_map: WorldMap, pose: tuple[float, float, float],
+                params: RobotParams, protect: bool | None, clearance_m: float | None, where: str) -> None:
+    """The planned path, placed at the robot's pose in the map (plus the initial error) and swept by
+    its body, must keep the protective clearance from the map (PathBlocked, exit 78); nothing to
+    check with the protection off."""
+    if not (params.protection.enabled if protect is None else protect):
+        return
+    clearance = params.protection.clearance_m if clearance_m is None else clearance_m
+    check_path(ref, world_map, pose, params.body.polygon_m, clearance, initial_error=loop.initial_error,
+               anchor=loop.anchor, where=where)
+
+
+def _map_pose(pose: tuple[float, float, float]) -> tuple[float, float, float]:
+    if len(pose) != 3 or not all(isinstance(v, int | float) and math.isfinite(v) for v in pose):
+        raise ConfigError(f"map pose must be three finite numbers (x m, y m, heading rad), got {pose!r}")
+    return float(pose[0]), float(pose[1]), float(pose[2])
+
+
+def _start_deg(start: tuple[float, float, float]) -> tuple[float, float, float]:
+    """RunRequest.start (m, m, rad) checked, as a scenario's world.start (m, m, deg)."""
+    if len(start) != 3 or not all(isinstance(v, int | float) and math.isfinite(v) for v in start):
+        raise ConfigError(f"start must be three finite numbers (x m, y m, heading rad), got {start!r}")
+    return float(start[0]), float(start[1]), math.degrees(float(start[2]))
+
+
 def _limits(params: RobotParams | None, speed_limits: tuple[float, float] | None,
             config: object = None) -> RobotLimits | None:
     """The limits a trajectory must keep: the robot's (with its CONFIG's, when given), tightened by
@@ -272,7 +364,8 @@ def _robot_options(req: RunRequest, params: RobotParams | None, lockstep: bool,
         params=params if req.robot_params is not None else None,
         pose_source=req.pose_source, lockstep=lockstep, link_timeout_s=req.link_timeout_s,
         connect_timeout_s=req.connect_timeout_s, tcp_connect_timeout_s=min(3.0, req.connect_timeout_s),
-        robot_id=req.robot_id, transport_options=transport_options, **reconnect)
+        robot_id=req.robot_id, transport_options=transport_options, protect=req.protect,
+        protect_clearance_m=req.clearance_m, **reconnect)
     options.check()
     return options
 

@@ -34,19 +34,30 @@ STREAM_DOCS: dict[str, dict[str, str]] = {
     "state/sip": {"rate": "every SIP (10 Hz)", "by": DRIVER,
                   "what": "the decoded SIP and its raw bytes (FLAGS bit 0 = motors on, bit 5 = e-stop pressed)"},
     "state/link": {"rate": "every SIP (10 Hz); serve: 1 Hz while no SIP arrives", "by": DRIVER,
-                   "what": "link state and health counters (serve adds its command counters)"},
+                   "what": "link state and health counters (serve adds its command counters), and what the "
+                           "driver's protective layer sees (the nearest echo in the path each way) and "
+                           "decided (what limits the speed, a bumper latch)"},
     "state/info": {"rate": "once at start and after a reconnect; also a Zenoh queryable (get it any time); "
                            "re-sent to each Foxglove subscriber", "by": DRIVER,
                    "what": "identity, CONFIG packet, parameter set, software versions (serve: its limits in "
                            "params.service)"},
     "state/tf": {"rate": "every SIP (10 Hz)", "by": DRIVER, "what": "the transform odom -> base_link"},
+    "state/sonar": {"rate": "every SIP that carries sonar readings (a real ring fires in sequence: a few a SIP; "
+                            "the emulator in a map: all of them)", "by": DRIVER,
+                    "what": "every transducer's latest range (kept 1 s) with its pose on the robot and its age"},
+    "state/map_tf": {"rate": "every SIP while the robot's map pose is known", "by": DRIVER + " (on the emulator "
+                             "in a map: from its ground truth; a real robot: `run --map-pose`, where it "
+                             "stood at the start)",
+                     "what": "the transform map -> odom: the robot's map pose composed with the inverse of its "
+                             "odometry pose at the same instant"},
     "control/reference": {"rate": "every control cycle (10 Hz)", "by": RUN,
                           "what": "the reference the law used this cycle, in `odom`"},
     "control/error": {"rate": "every control cycle (10 Hz)", "by": RUN,
                       "what": "the tracking error in the robot frame (what Table II is computed from)"},
     "control/surfaces": {"rate": "every control cycle (10 Hz)", "by": RUN, "what": "the sliding surfaces"},
     "control/command": {"rate": "every control cycle (10 Hz)", "by": RUN,
-                        "what": "what the controller commanded"},
+                        "what": "what the controller commanded, and what the protective layer let out: "
+                                "the limit (an obstacle in the path, a bumper) and its cause"},
     "control/timing": {"rate": "every control cycle (10 Hz)", "by": RUN, "what": "loop period and deadlines"},
     "control/summary": {"rate": "once, at the end of a run", "by": RUN,
                         "what": "the `patrolbot run --json` object (Table II metrics, outcome, timing, ...)"},
@@ -57,7 +68,9 @@ STREAM_DOCS: dict[str, dict[str, str]] = {
                           "--foxglove: once per SIP period", "by": "`patrolbot run` on the emulator (in the "
                   "loop's odom frame, aligned at the start); `patrolbot sim` (the emulator's world frame)",
                   "what": "the emulator's ground truth"},
-    "log": {"rate": "on events", "by": "`patrolbot serve` (refusals, runs, link events)",
+    "log": {"rate": "on events", "by": "`patrolbot serve` (refusals, runs, link events, the protective "
+                                       "layer's limits); `patrolbot run` (the protective layer's limits, an "
+                                       "obstacle's wait)",
             "what": "log lines (foxglove.Log)"},
     "viz/reference_path": {"rate": "when a run starts, then 1 Hz (record time) during it", "by": VIZ,
                            "what": "the whole reference, one pose per 5 cm, in `odom` (3D panel: a line)"},
@@ -75,6 +88,18 @@ STREAM_DOCS: dict[str, dict[str, str]] = {
                                      "file's RobotLength x RobotWidth x height and footprint; the "
                                      "PatrolBot's until it comes) locked to base_link, with a heading "
                                      "arrow on top (the measured pose) and its id beside it"},
+    "viz/sonar": {"rate": "with every state/sonar", "by": DRIVER,
+                  "what": "the sonar echoes (readings below the maximum range) as points in `base_link` (3D panel)"},
+    "viz/bumpers": {"rate": "first state, on every change, then 1 Hz (record time); re-sent to each Foxglove "
+                            "subscriber", "by": DRIVER,
+                    "what": "the bump rings around the body, each segment red while pressed"},
+    "viz/map": {"rate": "once, when the robot is in a map (latched: a Zenoh queryable, re-sent to each Foxglove "
+                        "subscriber, at the start of a log)",
+                "by": "`patrolbot run` and `serve` with a map (sim:// --map, or a scenario's world.map; `run "
+                      "--map` for a real robot too); `patrolbot sim --map` for each robot",
+                "what": "the map's walls and boxes in the frame `map` (3D panel)"},
+    "viz/map_points": {"rate": "with viz/map, when the map has scan points (latched as viz/map)",
+                       "by": "as viz/map", "what": "the map's scan points (DATA) in the frame `map`"},
 }
 
 _STAMP = {"timestamp": TIME}
@@ -85,24 +110,39 @@ _POSES = {"poses[].position": "m, in `frame_id`", "poses[].orientation": "quater
 FIELD_DOCS: dict[str, dict[str, str]] = {
     "foxglove.PoseInFrame": {**_STAMP, "frame_id": "`odom`", **_POSE},
     "foxglove.FrameTransforms": {
-        "transforms[].timestamp": TIME, "transforms[].parent_frame_id": "`odom`",
-        "transforms[].child_frame_id": "`base_link`", "transforms[].translation": "m, the robot in odom",
+        "transforms[].timestamp": TIME, "transforms[].parent_frame_id": "`odom` (state/tf), `map` (state/map_tf)",
+        "transforms[].child_frame_id": "`base_link` (state/tf), `odom` (state/map_tf)",
+        "transforms[].translation": "m, the child frame's origin in the parent",
         "transforms[].rotation": "quaternion about z (the heading)"},
+    "foxglove.PointCloud": {
+        **_STAMP, "frame_id": "`base_link` (viz/sonar), `map` (viz/map_points)",
+        "pose": "the cloud's origin in `frame_id`: identity", "point_stride": "bytes a point: 16 (viz/sonar), 12",
+        "fields": "name, offset (bytes) and type (7 = float32) of each value of a point: x, y, z (m) and, in "
+                  "viz/sonar, range (m)",
+        "data": "the points, little-endian, base64"},
     "foxglove.PosesInFrame": {**_STAMP, "frame_id": "`odom`", **_POSES},
     "foxglove.SceneUpdate": {
         "deletions": "always empty (entities are replaced by id)",
-        "entities[].timestamp": TIME, "entities[].frame_id": "`base_link`",
-        "entities[].id": "`body`", "entities[].lifetime": "0 = until replaced",
-        "entities[].frame_locked": "true: moves with base_link",
-        "entities[].metadata": "key `size_m`: the body size as text; `model`: the model's name (subclass)",
-        "entities[].arrows[]": "the heading arrow (the measured pose): 2 cm above the body, reaching 25 cm "
-                               "past its front, orange (m; colour channels 0..1)",
-        "entities[].cubes[]": "the body: size RobotLength x RobotWidth x height (the PatrolBot: 0.51 x "
-                              "0.425 x 0.38 m), centred at half its height, ahead of base_link by "
-                              "(RobotLengthFront - RobotLengthRear) / 2; colour 0..1",
-        "entities[].texts[]": "the robot id, 25 cm left of the body",
-        "entities[].lines[]": "the footprint polygon (the parameter file's body.polygon_mm), a line loop "
-                              "on the floor",
+        "entities[].timestamp": TIME,
+        "entities[].frame_id": "`base_link` (viz/robot, viz/bumpers), `map` (viz/map)",
+        "entities[].id": "`body` (viz/robot), `bumpers` (viz/bumpers), `map` (viz/map)",
+        "entities[].lifetime": "0 = until replaced",
+        "entities[].frame_locked": "true: moves with its frame",
+        "entities[].metadata": "viz/robot: key `size_m`, the body size as text, `model`, the model's name "
+                               "(subclass); viz/bumpers: `pressed`, the segments pressed ('front 2, 3', "
+                               "'none'); viz/map: `source` (the file), `resolution_m` (its scan resolution), "
+                               "`bounds_m` (xmin ymin xmax ymax), the counts `lines`, `points`, `boxes`",
+        "entities[].arrows[]": "viz/robot: the heading arrow (the measured pose): 2 cm above the body, "
+                               "reaching 25 cm past its front, orange (m; colour channels 0..1)",
+        "entities[].cubes[]": "viz/robot: the body, size RobotLength x RobotWidth x height (the PatrolBot: "
+                              "0.51 x 0.425 x 0.38 m), centred at half its height, ahead of base_link by "
+                              "(RobotLengthFront - RobotLengthRear) / 2; viz/map: one per box (centre, yaw, "
+                              "size; drawn 0.5 m tall); colour 0..1",
+        "entities[].texts[]": "viz/robot: the robot id, 25 cm left of the body",
+        "entities[].lines[]": "viz/robot: the footprint polygon (the parameter file's body.polygon_mm), a "
+                              "line loop on the floor; viz/bumpers: an arc (type 0, a line strip) per bumper "
+                              "segment around RobotRadius, red while pressed, green otherwise; viz/map: the "
+                              "walls as one line list (type 2: points taken pairwise), m in `map`",
         "entities[].spheres[]": "empty", "entities[].cylinders[]": "empty",
         "entities[].triangles[]": "empty", "entities[].models[]": "empty"},
     "foxglove.Log": {**_STAMP, "level": "0 unknown, 1 debug, 2 info, 3 warning, 4 error, 5 fatal",
@@ -117,10 +157,21 @@ FIELD_DOCS: dict[str, dict[str, str]] = {
     "patrolbot.Wheels": {**_STAMP, "left_vel": "m/s", "right_vel": "m/s",
                          "left_ticks": "encoder count; left out when unknown",
                          "right_ticks": "encoder count; left out when unknown",
-                         "left_stall": "stall bit", "right_stall": "stall bit"},
+                         "left_stall": "stall bit", "right_stall": "stall bit",
+                         "front_bumpers": "the front ring's segments, true while pressed (segment 0 the leftmost; "
+                                          "stall/bumper word bit 9 + i)",
+                         "rear_bumpers": "the rear ring's segments (segment 0 the right-hand end; bit 1 + i)"},
     "patrolbot.Battery": {**_STAMP, "voltage": "V (the real voltage when the SIP carries it)",
                           "state_of_charge": "%; left out when the robot does not report it",
                           "charge_state": "firmware charge state; left out when the robot does not report it"},
+    "patrolbot.Sonar": {
+        **_STAMP, "frame_id": "`base_link`", "min_range_m": "m, the closest a transducer reads",
+        "max_range_m": "m, the farthest (a reading there is no echo)",
+        "readings[].index": "the transducer's number (SIP order)", "readings[].range_m": "m, from the transducer",
+        "readings[].echo": "false at the maximum range (nothing within it)",
+        "readings[].age_s": "s since it was read (0: in this SIP)",
+        "readings[].x": "m, the transducer on the robot (base_link)", "readings[].y": "m, base_link",
+        "readings[].heading": "rad, the transducer's direction in base_link (+ counter-clockwise)"},
     "patrolbot.Sip": {**_STAMP, "ptype": "SIP type byte (0x32/0x33 moving/stopped)",
                       "fields": "the decoded fields in wire units (spec 4), e.g. flags, stall_bumpers, uctime, "
                                 "sonar as [[index, range mm], ...]",
@@ -129,7 +180,19 @@ FIELD_DOCS: dict[str, dict[str, str]] = {
         **_STAMP, "state": "connecting | connected | lost | closed",
         "counters": "numbers: sip_rate_hz (Hz), last_sip_age_s (s), sips, packets, checksum_errors, "
                     "dropped_bytes, reconnects, refused_commands, clipped_commands, missed_states, baud; serve "
-                    "adds cmd_received, cmd_accepted, cmd_rejected, cmd_malformed, cmd_watchdog_stops"},
+                    "adds cmd_received, cmd_accepted, cmd_rejected, cmd_malformed, cmd_watchdog_stops",
+        "protection": "the protective layer, when the publisher has one (left out otherwise)",
+        "protection.enabled": "false with --protect off (or protection.enabled: false in the robot file)",
+        "protection.limit": "what limited the last motion command: none | slow | stop | bumper | off",
+        "protection.cause": "e.g. `obstacle 0.24 m ahead (sonar 3, 4)`, `front bumper 2 pressed: motors "
+                            "disabled (enable them to go on)`; '' when nothing limits",
+        "protection.latched": "true while a bumper contact holds the motors off (until cmd/enable)",
+        "protection.clearance_m": "m, the stop distance from the body's outline",
+        "protection.wanted_m_s": "m/s, the forward speed the last motion command asked for",
+        "protection.allowed_m_s": "m/s, the forward speed that went out",
+        "protection.ahead_m": "m, from the body's front to the nearest echo in its path ahead (left out: none)",
+        "protection.ahead_sonar": "the transducers that see it",
+        "protection.behind_m": "m, the same behind the body", "protection.behind_sonar": "their transducers"},
     "patrolbot.RobotInfo": {**_STAMP, "robot_id": "the id in every key", "identity": "name, class, subclass, "
                             "serial, lockstep, baud, ticks_mm", "config": "the CONFIG packet's fields; left out when the "
                             "robot sent none",
@@ -144,7 +207,11 @@ FIELD_DOCS: dict[str, dict[str, str]] = {
                                   "s2": "second sliding surface (law units)"},
     "patrolbot.ControlCommand": {**_STAMP, "v": "m/s, commanded", "omega": "rad/s, commanded",
                                  "left_vel": "m/s, left wheel", "right_vel": "m/s, right wheel",
-                                 "a_v": "m/s², the law's acceleration", "a_omega": "rad/s², the law's"},
+                                 "a_v": "m/s², the law's acceleration", "a_omega": "rad/s², the law's",
+                                 "limit": "what the protective layer did to it: none | slow | stop | bumper | "
+                                          "off",
+                                 "limit_cause": "why, e.g. `obstacle 0.62 m ahead (sonar 3, 4)` ('' for none)",
+                                 "v_sent": "m/s, the forward speed that went to the robot"},
     "patrolbot.LoopTiming": {**_STAMP, "period_s": "s, robot time since the last cycle",
                              "late": "cycles late so far", "missed": "cycles missed so far",
                              "sip_to_command_s": "s, SIP arrival to command sent; left out when unknown"},
@@ -160,12 +227,20 @@ FIELD_DOCS: dict[str, dict[str, str]] = {
         "truth_metrics": "last record, on the emulator: the same against ground truth",
         "aborted": "last record: true if the run aborted", "reason": "last record: why it ended early, if it did"},
     "patrolbot.SimTruth": {**_STAMP, "sim_time_s": "s, emulator clock", "x": "m", "y": "m",
-                           "theta": "rad (frame: see the stream)", "v": "m/s", "omega": "rad/s"},
+                           "theta": "rad (frame: see the stream)", "v": "m/s", "omega": "rad/s",
+                           "map": "the true pose in the emulator's map (x m, y m, theta rad), only when it "
+                                  "runs in one (`--map`, world.map)"},
     "patrolbot.RunSummary": {
         **_STAMP, "metrics": "Table II against the estimated pose: max/RMS xe, ye (m), max θe (deg), RMS θe "
                              "(rad), convergence_s (s; left out when the errors did not converge)",
         "truth_metrics": "the same against ground truth (emulator); left out without it",
-        "aborted": "true if it aborted", "reason": "why it aborted; left out when there is no reason"},
+        "aborted": "true if it aborted",
+        "reason": "why it aborted; left out when there is no reason (an obstacle: `obstacle 0.24 m ahead "
+                  "(sonar 3, 4)`, abort `obstacle`)",
+        "protection": "what the protective layer did in the run: enabled, clearance_m, limited_cycles and "
+                      "stopped_cycles, closest_m (the nearest echo in the path; left out: none), first and "
+                      "last (the cause and the run time; left out: never limited), waits and waited_s "
+                      "(--on-obstacle wait:S); left out in logs from before the layer"},
     "patrolbot.Command": {**_STAMP, "name": "command name",
                           "payload": "the payload as received, as compact JSON text (text that was not "
                                      "JSON: a JSON string)",
@@ -179,8 +254,10 @@ COMMAND_DOCS: list[tuple[str, str, str]] = [
     ("stop", "{}", "VEL 0 + RVEL 0; ends a trajectory run"),
     ("estop", "{}", "emergency stop (maximum deceleration); ends a trajectory run"),
     ("enable", '{"enable": true|false}', "motor power; false also stops and ends a run"),
-    ("run", '{"trajectory": "fig5", "controller": "smc", "initial_error": [x m, y m, deg], "settle_s": 5}',
-     "a trajectory run on the service's robot (bundled names only; |x|, |y| <= 2 m, settle <= 30 s)"),
+    ("run", '{"trajectory": "fig5", "controller": "smc", "initial_error": [x m, y m, deg], "settle_s": 5, '
+            '"on_obstacle": "abort"}',
+     "a trajectory run on the service's robot (bundled names only; |x|, |y| <= 2 m, settle <= 30 s); an "
+     "obstacle in the way ends it (`on_obstacle`: \"abort\") or stops it for up to S s (\"wait:S\")"),
     ("cancel", "{}", "ends a trajectory run (stopped safely)"),
 ]
 
@@ -296,7 +373,9 @@ def markdown() -> str:
         "Units are SI (m, rad, s, m/s, rad/s, V) unless a field says otherwise. Frames: `odom` is the "
         "odometry frame (x forward and y left of the robot's pose when the odometry started; a run anchors "
         "its reference in it), `base_link` is the robot (x forward, y left, z up), and the robot frame of "
-        "the tracking errors is base_link. Times `{sec, nsec}` are the record's log time.",
+        "the tracking errors is base_link; `map` is the frame of a map (docs/world.md), joined to `odom` by "
+        "`state/map_tf` where the robot's map pose is known (map -> odom -> base_link, as REP 105 has it). "
+        "Times `{sec, nsec}` are the record's log time.",
         "",
         "A field that a record cannot fill (no encoder ticks, no CONFIG packet, a figure not known yet) is "
         "left out of the payload, never written as null; the tables below say which fields may be missing. "
@@ -310,7 +389,8 @@ def markdown() -> str:
         "|---|---|---|",
         "| Zenoh | encoding `application/json;<schema name>` | a declared publisher per key, congestion control "
         "DROP (replay: BLOCK); the caller only appends to a bounded in-process queue (1024, oldest dropped), "
-        "so Zenoh never slows the control loop; `state/info` is also a queryable; liveliness tokens "
+        "so Zenoh never slows the control loop; `state/info`, `viz/map` and `viz/map_points` are also "
+        "queryables (a `get` answers the latest: what a late joiner asks for); liveliness tokens "
         f"`{ROOT}/<robot>/alive/<process>` (driver, run, replay, emulator) |",
         "| MCAP (`--log`) | JSON message encoding, a `jsonschema` schema record named as below | every record, "
         "zstd chunks of at most 64 KiB closed at least every second; commands received by serve as "

@@ -15,6 +15,8 @@ Units are the CLI's (`patrolbot drive`) and the dashboard's: mm/s and deg/s (`UN
 setpoint, the firmware watchdog stops the robot if the process dies; `ZenohLink` goes through a
 running `patrolbot serve`: it streams cmd/vel ({"v": m/s, "w": rad/s}) at 10 Hz so the service's
 own cmd/vel watchdog (0.5 s) and limits apply, and reads the robot's state back from state/*.
+Both show the driver's protective layer (`protection_line`): why the speed is limited, else the
+nearest obstacle in the path.
 """
 
 from __future__ import annotations
@@ -66,6 +68,7 @@ class Status:
     motors: bool | None = None
     estop_pressed: bool | None = None
     note: str = ""  # the link's last word (a refusal, no data ...)
+    protection: dict[str, Any] | None = None  # the protective layer (ProtectStatus.as_dict()); None: unknown
 
 
 # ---- the policy ------------------------------------------------------------------------------
@@ -223,8 +226,10 @@ class RobotLink:
             if action[0] == "vel":
                 if not r.vel_rotvel(action[1], action[2]):
                     st = r.latest
+                    prot = r.protection
                     self.note = ("refused: e-stop button pressed" if st is not None and st.estop_pressed
-                                 else "refused: motors disabled (r to enable)")
+                                 else f"refused: {prot.cause.split(':')[0]}, motors disabled (r to enable)"
+                                 if prot.latched else "refused: motors disabled (r to enable)")
                 else:
                     self.note = ""
             elif action[0] == "stop":
@@ -254,6 +259,7 @@ class RobotLink:
             s.v_mm_s, s.w_deg_s = st.v * 1000.0, math.degrees(st.w)
             s.battery_v = st.battery_real_v or st.battery_v
             s.motors, s.estop_pressed = st.motors_enabled, st.estop_pressed
+            s.protection = self.robot.protection.as_dict()
         return s
 
     def periodic(self, core: TeleopCore, now: float) -> None:  # noqa: ARG002 - the driver holds it
@@ -379,6 +385,8 @@ class ZenohLink:
         if link:
             s.link = f"serve: {link.get('state', '?')}"
             s.sip_rate_hz = (link.get("counters") or {}).get("sip_rate_hz")
+            prot = link.get("protection")
+            s.protection = prot if isinstance(prot, dict) else None
         else:
             s.link = "serve: no state for 2 s" if latest else "serve: no state yet"
         if sip:
@@ -397,13 +405,13 @@ class ZenohLink:
 
 
 UNITS = "v mm/s, ω °/s (+ω turns left), as on the command line"  # the dashboard's too
-STATUS_LINES = 5  # what status_lines returns, always: a redraw moves the cursor up a fixed count
+STATUS_LINES = 6  # what status_lines returns, always: a redraw moves the cursor up a fixed count
 
 
 def status_lines(core: TeleopCore, st: Status, width: int) -> list[str]:
     """The status, STATUS_LINES lines each within `width` (an 80-column terminal shows all of it):
     commanded and measured v and ω; motors, e-stop, battery and link; the dead man and why the
-    robot is at rest; the link's last message over two lines."""
+    robot is at rest; the protective layer; the link's last message over two lines."""
 
     def f(x: float | None, fmt: str) -> str:
         return "-" if x is None else format(x, fmt)
@@ -418,8 +426,17 @@ def status_lines(core: TeleopCore, st: Status, width: int) -> list[str]:
     lines = [f"command   v {core.v:+5.0f} mm/s  ω {core.w:+4.0f} °/s    "
              f"measured  v {f(st.v_mm_s, '+5.0f')} mm/s  ω {f(st.w_deg_s, '+4.0f')} °/s",
              f"motors {motors}  e-stop button {estop}  batt {f(st.battery_v, '.1f')} V  link {st.link}{rate}",
-             f"state     {state}"]
+             f"state     {state}",
+             protection_line(st, width)]
     msg = f"message   {note}"
     lines += [msg[:cols], msg[cols:2 * cols]]
     return [line if len(line) <= cols else line[:cols - 1] + "…" for line in lines]
+
+
+def protection_line(st: Status, width: int) -> str:
+    """The protective layer's line: why the speed is limited (an obstacle, a bumper), else the
+    nearest echoes in the path ahead and behind."""
+    from .obstacle import protection_text
+
+    return ("protect   " + protection_text(st.protection, max(10, width - 11)))[:max(10, width - 1)]
 

@@ -118,16 +118,22 @@ def thread_cpu() -> dict[int, tuple[str, float]]:
 class Emulator:
     """`patrolbot sim` as a separate process on 127.0.0.1 (ephemeral ports); `urls` after start."""
 
-    def __init__(self, robots: int = 1, lockstep: bool = False, scenario: str = "nominal") -> None:
-        self.robots, self.lockstep, self.scenario = robots, lockstep, scenario
+    def __init__(self, robots: int = 1, lockstep: bool = False, scenario: str = "nominal",
+                 world_map: str | None = None, extra: tuple[str, ...] = ()) -> None:
+        """`world_map`: a map name or file every robot lives in (None: no map); `extra`: more
+        `patrolbot sim` arguments (e.g. --start 0,-1.5,0)."""
+        self.robots, self.lockstep, self.scenario, self.extra = robots, lockstep, scenario, tuple(extra)
+        self.world_map = world_map
         self.proc: subprocess.Popen | None = None
         self.urls: list[str] = []
 
     def __enter__(self) -> Emulator:
         cmd = [*_python(), "-m", "patrolbot", "sim", "--port", "0", "--robots", str(self.robots),
-               "--json", "--scenario", self.scenario]
+               "--json", "--scenario", self.scenario, *self.extra]
         if self.lockstep:
             cmd.append("--lockstep")
+        if self.world_map is not None:
+            cmd += ["--map", self.world_map]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         deadline = time.monotonic() + START_TIMEOUT_S
         lines: list[str] = []

@@ -64,6 +64,82 @@ def add_robot_argument(parser: argparse.ArgumentParser, *, positional: bool | st
     parser.add_argument("--link-timeout", type=float, default=0.5, metavar="S",
                         help="link lost after S seconds without a SIP (default 0.5)")
     add_robot_params_argument(parser)
+    add_world_arguments(parser)
+
+
+MAP_HELP = ("the map the emulated robot lives in: a name under configs/maps/ (room, corridor, office, "
+            "empty) or an ARIA .map file; its sonar echoes from the walls and it stops at them")
+START_HELP = ("where the emulated robot starts in the map: X metres, Y metres, heading DEG (default: the "
+              "map's RobotHome, else the origin); its odometry still starts at 0,0,0")
+
+
+def add_world_arguments(parser: argparse.ArgumentParser) -> None:
+    """--map and --start, for the commands that start an in-process emulator (sim://)."""
+    parser.add_argument("--map", metavar="NAME|FILE", default=None, help=MAP_HELP + " (sim:// only)")
+    parser.add_argument("--start", metavar="X_M,Y_M,DEG", default=None, help=START_HELP + " (sim:// only)")
+
+
+def parse_start(text: str | None) -> tuple[float, float, float] | None:
+    """'X,Y,DEG' -> (m, m, deg); None stays None."""
+    if text is None:
+        return None
+    try:
+        x, y, deg = (float(v) for v in text.split(","))
+    except ValueError:
+        raise UsageError(f"--start {text!r}: expected X_M,Y_M,DEG, e.g. 1.0,2.0,90") from None
+    if not all(math.isfinite(v) for v in (x, y, deg)):
+        raise UsageError(f"--start {text!r}: values must be finite")
+    if max(abs(x), abs(y)) > 100_000:
+        raise UsageError(f"--start {text!r}: x and y are metres (at most 100 km), not millimetres")
+    return x, y, deg
+
+
+def world_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The sim:// transport options --map and --start ask for (the map read now: a malformed file
+    is a ConfigError naming its line); a UsageError for a robot that is not sim://."""
+    name, start = getattr(args, "map", None), parse_start(getattr(args, "start", None))
+    if name is None and start is None:
+        return {}
+    robot = str(getattr(args, "robot", "") or "")
+    if not robot.startswith("sim://"):
+        flag = "--map" if name is not None else "--start"
+        raise UsageError(f"{flag} needs an emulator started here (sim://), not {robot or 'this robot'!r}")
+    out: dict[str, Any] = {}
+    if name is not None:
+        from ..world import load_map
+
+        out["world_map"] = load_map(name)
+    if start is not None:
+        out["start"] = start
+    return out
+
+
+PROTECT_HELP = ("the protective layer: on (default) slows the robot near an obstacle its sonar sees in "
+                "its path and stops it at the clearance, and a bumper contact stops it and disables the "
+                "motors until they are enabled again; off turns both off for this command (logged as a "
+                "warning), for a lab that needs it")
+
+
+def add_protect_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add --protect on|off and --clearance M (the driver's protective layer, see PROTECT_HELP)."""
+    parser.add_argument("--protect", choices=("on", "off"), default=None, help=PROTECT_HELP)
+    parser.add_argument("--clearance", type=float, default=None, metavar="M",
+                        help="the protective layer's stop distance from the body, metres (default: the "
+                             "robot file's protection.clearance_m, 0.25)")
+
+
+def protect_options(args: argparse.Namespace) -> dict[str, Any]:
+    """RobotOptions keywords of --protect/--clearance (nothing when neither was given)."""
+    out: dict[str, Any] = {}
+    protect = getattr(args, "protect", None)
+    if protect is not None:
+        out["protect"] = protect == "on" if isinstance(protect, str) else bool(protect)
+    clearance = getattr(args, "clearance", None)
+    if clearance is not None:
+        if not (math.isfinite(clearance) and 0 <= clearance <= 2):
+            raise UsageError(f"--clearance must be 0..2 metres, got {clearance:g}")
+        out["protect_clearance_m"] = float(clearance)
+    return out
 
 
 def open_robot_from_args(args: argparse.Namespace, **kwargs: Any) -> Robot:
@@ -80,6 +156,10 @@ def open_robot_from_args(args: argparse.Namespace, **kwargs: Any) -> Robot:
     if not math.isfinite(link_timeout) or link_timeout <= 0:
         raise UsageError(f"--link-timeout must be positive, got {link_timeout}")
     params = load_robot_params_arg(args)
+    kwargs = {**protect_options(args), **kwargs}  # --protect/--clearance, where the command has them
+    world = world_options(args)
+    if world:
+        kwargs["transport_options"] = {**kwargs.get("transport_options", {}), **world}
     robot = Robot(
         args.robot, baud=args.baud, robot_id=getattr(args, "robot_id", None), params=params,
         pose_source=getattr(args, "pose_source", "sip"), link_timeout_s=link_timeout,

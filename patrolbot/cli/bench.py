@@ -17,7 +17,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser(
         "bench",
-        help="benchmarks: loop timing, lockstep speed, cycle cost, codec, world, tracking suite, fleet",
+        help="benchmarks: loop timing, lockstep speed, cycle cost, codec, world, protection, tracking "
+             "suite, fleet",
         description="Run one benchmark (or all) on this machine and print its table (markdown) with "
                     "the machine it ran on. Figures are measured side by side in one run; nothing "
                     "passes or fails. On a terminal a line on stderr shows which benchmark runs and "
@@ -25,6 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog="benchmarks:\n"
                "  codec     SIP decode / command encode / framing throughput\n"
                "  world     sonar and collision per cycle on a building-size map: grid index vs brute force\n"
+               "  protect   the protective layer per command and per state: no echo, an echo, off\n"
                "  cycle     CPU time per control cycle of the controller process (real time)\n"
                "  lockstep  fig5 through the full stack in lockstep, telemetry on: speedup\n"
                "  loop      real-time period jitter, missed deadlines, SIP->command; idle vs loaded\n"
@@ -49,6 +51,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "parallel (default: the number of cores)")
     p.add_argument("--repeats", type=int, metavar="K",
                    help="lockstep: runs per condition (median; default 3)")
+    p.add_argument("--map", metavar="NAME|FILE|building",
+                   help="fleet: every robot in this map (a name under maps/, a .map file, or 'building': "
+                        "the generated building of bench world, 500 walls and 60,000 scan points)")
     p.set_defaults(func=run)
 
 
@@ -72,6 +77,16 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
         if not 1 <= args.workers <= 64:
             raise UsageError(f"--workers must be 1..64, got {args.workers}")
         opts["workers"] = args.workers
+    if getattr(args, "map", None) is not None:
+        if args.map != "building":
+            from ..paths import resolve_config
+            from ..world import read_map
+
+            path = resolve_config("maps", args.map, (".map",)).resolve()
+            read_map(path)  # a malformed map fails now (78), not in the emulator's process
+            opts["world_map"] = str(path)
+        else:
+            opts["world_map"] = "building"
     if args.repeats is not None:
         if not 1 <= args.repeats <= 50:
             raise UsageError(f"--repeats must be 1..50, got {args.repeats}")

@@ -23,9 +23,10 @@ EPILOG = """keys:
   q          quit (robot stopped, terminal restored); Ctrl-C too
   any other key keeps the current setpoint alive: hold one to cruise.
 dead man: no key for --deadman seconds (0.5), the terminal losing focus, or Ctrl-Z stops the robot
-and zeroes the setpoint. The status (five lines within 80 columns) shows commanded and measured v
+and zeroes the setpoint. The status (six lines within 80 columns) shows commanded and measured v
 (mm/s) and ω (deg/s, as the dashboard), the motors, the e-stop button, the battery, the link, the
-dead man or why the robot is at rest, and the last message.
+dead man or why the robot is at rest, the protective layer (why the speed is limited: an obstacle
+in the path, a bumper; else the nearest obstacle ahead and behind) and the last message.
 
 examples:
   patrolbot teleop sim://                      (the bundled emulator, in real time)
@@ -74,7 +75,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--robot-id", default=None, help="robot id (direct links; default from the robot)")
     p.add_argument("--link-timeout", type=float, default=0.5, metavar="S",
                    help="link lost after S seconds without a SIP (default 0.5)")
+    from ._common import add_protect_arguments, add_world_arguments
+
     add_robot_params_argument(p)
+    add_world_arguments(p)
+    add_protect_arguments(p)  # a robot driven directly; a served one is protected by its serve
     add_zenoh_arguments(p)
     p.set_defaults(func=run)
 
@@ -92,6 +97,9 @@ def _check(args: argparse.Namespace) -> None:
 
     check_limit_mm_s("--max-vel", args.max_vel)  # 0.4 typed in m/s would stop every motion
     check_limit_mm_s("--vel-step", args.vel_step)
+    if args.zenoh and (args.protect is not None or args.clearance is not None):
+        raise UsageError("--protect/--clearance apply to a robot driven directly; a served robot is "
+                         "protected by its `patrolbot serve` (serve --protect, --clearance)")
 
 
 def _open_link(args: argparse.Namespace) -> tuple[Any, Any]:
@@ -113,6 +121,8 @@ def _open_link(args: argparse.Namespace) -> tuple[Any, Any]:
     from ..telemetry.zenoh_sink import open_session
     from ._zenoh import zenoh_from_args
 
+    if args.map is not None or args.start is not None:
+        raise UsageError("--map and --start go with an emulator started here (sim://), not with --zenoh")
     try:
         check_robot_id(args.robot)
     except ValueError as exc:
@@ -147,7 +157,7 @@ class Terminal:
         if not self.active:
             return
         self.active = False
-        self._write("\r\n" + LEAVE)
+        self._write("\x1b[1B\r\n" + LEAVE)  # below the protection line
         try:
             termios.tcsetattr(self.fd, termios.TCSADRAIN, self.saved)
         except termios.error:  # the terminal is gone (SIGHUP)

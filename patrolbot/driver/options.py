@@ -62,6 +62,10 @@ class RobotOptions:
     # What a refused motion command's warning tells the user to do: a program calls enable(True),
     # a service's user sends cmd/enable (`patrolbot serve` sets it), a teleop user presses r.
     enable_hint: str = "call enable(True)"
+    # The protective layer (driver/protect.py): None = the parameter set's `protection.enabled` (on
+    # by default); False turns it off for this Robot (logged as a warning at connect).
+    protect: bool | None = None
+    protect_clearance_m: float | None = None  # None: the parameter set's protection.clearance_m
     transport_options: Mapping[str, object] = field(default_factory=dict)  # for the endpoint's scheme
 
     def check(self) -> None:
@@ -80,6 +84,9 @@ class RobotOptions:
             raise ConfigError(f"lockstep_spin_s must be 0..1 s or None, got {v!r}")
         if self.queue_size < 1:
             raise ConfigError(f"queue_size must be >= 1, got {self.queue_size}")
+        c = self.protect_clearance_m
+        if c is not None and not (isinstance(c, int | float) and math.isfinite(c) and 0 <= c <= 2):
+            raise ConfigError(f"protect_clearance_m must be 0..2 m or None, got {c!r}")
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from ..driver.link import Backoff
+from ..driver.protect import ProtectStatus
 from ..driver.robot import MotionLimits, Robot, RobotInfo
 from ..errors import LinkError, NotConnected, UnavailableError
 from ..sdnotify import Notifier
@@ -57,6 +58,16 @@ def robot_limits(limits: MotionLimits, options: ServiceOptions) -> Limits:
     return Limits.from_robot(vel, rot)
 
 
+def world_telemetry(robot_id: str, robot: Robot) -> Any:
+    """The service's sonar, bumper and map records: the map of an in-process emulator running in one
+    (serve sim:// --map), the map pose from an emulator's truth in its map (in_map); sonar and
+    bumpers for any robot."""
+    from ..app.simlink import emulator_map
+    from ..telemetry.mapview import MapLocator, WorldTelemetry
+
+    return WorldTelemetry(robot_id, robot.params, emulator_map(robot), MapLocator(truth=True))
+
+
 class RobotService:
     """One robot served on `patrolbot/<robot>/...`. `serve()` blocks; `request_stop()` ends it."""
 
@@ -92,6 +103,7 @@ class RobotService:
         self._entities: list[Any] = []
         self._last_status = 0.0
         self._lost_logged = False
+        self._protect_changes = 0
         self.publisher = Publisher()
         self.watchdog = VelWatchdog(self.options.cmd_timeout_s, self._lock, lambda: self._rob.stop(),
                                     self._watchdog_stopped)
@@ -244,6 +256,7 @@ class RobotService:
                      self._add_sinks):
             step()
         self._publish_info()
+        self.publisher.map()
 
     def _identify(self) -> None:
         """The robot id, the limits commands are held to, the bus."""
@@ -252,6 +265,7 @@ class RobotService:
         self.dispatcher.robot_id = self.robot_id
         self.dispatcher.limits = robot_limits(self._rob.limits, self.options)
         self.publisher.bus = TelemetryBus(self._rid)
+        self.publisher.world = world_telemetry(self._rid, self._rob)
 
     def _open_session(self) -> None:
         if self._open_zenoh is not None:
@@ -316,8 +330,20 @@ class RobotService:
             self._lost_logged = False
             self.publisher.log("INFO", "link to the robot is back "
                                        f"(reconnects: {self._rob.health.reconnects})")
-        self.publisher.state(st, self._rob.health, self.counters.as_counters())
+        prot = self._rob.protection
+        self.publisher.state(st, self._rob.health, self.counters.as_counters(), prot.as_dict())
+        self._protection_log(prot)
         self._housekeeping(time.monotonic())
+
+    def _protection_log(self, prot: ProtectStatus) -> None:
+        """A `log` line when the protective layer's limit changed (at most one a second per kind)."""
+        if prot.changes == self._protect_changes:
+            return
+        self._protect_changes = prot.changes
+        what = {"slow": ("INFO", "speed limited"), "stop": ("WARNING", "stopped"),
+                "bumper": ("WARNING", "bumper")}.get(prot.limit)
+        if what is not None:
+            self.publisher.log(what[0], f"{what[1]}: {prot.cause}", key=f"protect:{prot.limit}")
 
     def _no_state(self, exc: LinkError, now: float) -> None:
         with self._lock:

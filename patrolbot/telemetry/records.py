@@ -38,6 +38,8 @@ STREAMS: dict[str, str] = {
     "state/link": "patrolbot.LinkHealth",
     "state/info": "patrolbot.RobotInfo",
     "state/tf": "foxglove.FrameTransforms",
+    "state/sonar": "patrolbot.Sonar",  # every SIP with sonar readings (telemetry.sensors)
+    "state/map_tf": "foxglove.FrameTransforms",  # map -> odom, where the robot's map pose is known
     "control/reference": "patrolbot.Reference",
     "control/error": "patrolbot.TrackingError",
     "control/surfaces": "patrolbot.SlidingSurfaces",
@@ -54,6 +56,11 @@ STREAMS: dict[str, str] = {
     "viz/reference_point": "foxglove.PoseInFrame",
     "viz/truth": "foxglove.PoseInFrame",
     "viz/robot": "foxglove.SceneUpdate",
+    # the robot's world (telemetry.sensors, telemetry.mapview): built with the records they show
+    "viz/sonar": "foxglove.PointCloud",
+    "viz/bumpers": "foxglove.SceneUpdate",
+    "viz/map": "foxglove.SceneUpdate",
+    "viz/map_points": "foxglove.PointCloud",
 }
 COMMAND_SCHEMA = "patrolbot.Command"  # every cmd/<name> stream
 _DUMPS = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
@@ -203,8 +210,11 @@ def odometry(t_ns: int, x: float, y: float, theta: float, v: float, omega: float
 
 def wheels(t_ns: int, left_vel: float, right_vel: float, left_ticks: int | None = None,
            right_ticks: int | None = None, left_stall: bool = False,
-           right_stall: bool = False) -> dict[str, Any]:
-    """patrolbot.Wheels: measured wheel speeds (m/s), encoder ticks (when known), stall flags."""
+           right_stall: bool = False, front_bumpers: tuple[bool, ...] | list[bool] = (),
+           rear_bumpers: tuple[bool, ...] | list[bool] = ()) -> dict[str, Any]:
+    """patrolbot.Wheels: measured wheel speeds (m/s), encoder ticks (when known), stall flags, and
+    the bump rings' segments (True: pressed; front segment 0 is the leftmost, rear 0 the right-hand
+    end)."""
     out: dict[str, Any] = {"timestamp": stamp(t_ns), "left_vel": float(left_vel),
                            "right_vel": float(right_vel)}
     if left_ticks is not None:
@@ -212,6 +222,8 @@ def wheels(t_ns: int, left_vel: float, right_vel: float, left_ticks: int | None 
     if right_ticks is not None:
         out["right_ticks"] = int(right_ticks)
     out["left_stall"], out["right_stall"] = bool(left_stall), bool(right_stall)
+    out["front_bumpers"] = [bool(b) for b in front_bumpers]
+    out["rear_bumpers"] = [bool(b) for b in rear_bumpers]
     return out
 
 
@@ -231,9 +243,14 @@ def sip(t_ns: int, ptype: int, fields: dict[str, Any], raw: bytes) -> dict[str, 
     return {"timestamp": stamp(t_ns), "ptype": int(ptype), "fields": fields, "hex": raw.hex()}
 
 
-def link(t_ns: int, state: str, counters: dict[str, float]) -> dict[str, Any]:
-    """patrolbot.LinkHealth: link state and numeric health counters."""
-    return {"timestamp": stamp(t_ns), "state": state, "counters": counters}
+def link(t_ns: int, state: str, counters: dict[str, float],
+         protection: dict[str, Any] | None = None) -> dict[str, Any]:
+    """patrolbot.LinkHealth: link state and numeric health counters; with `protection`, what the
+    driver's protective layer sees and decided (`ProtectStatus.as_dict()`)."""
+    out: dict[str, Any] = {"timestamp": stamp(t_ns), "state": state, "counters": counters}
+    if protection is not None:
+        out["protection"] = protection
+    return out
 
 
 def info(t_ns: int, robot_id: str, identity: dict[str, Any], params: dict[str, Any],
@@ -264,10 +281,13 @@ def surfaces(t_ns: int, s1: float, s2: float) -> dict[str, Any]:
 
 
 def command(t_ns: int, v: float, omega: float, left_vel: float, right_vel: float,
-            a_v: float = 0.0, a_omega: float = 0.0) -> dict[str, Any]:
-    """patrolbot.ControlCommand: what the controller sent."""
+            a_v: float = 0.0, a_omega: float = 0.0, limit: str = "none", limit_cause: str = "",
+            v_sent: float | None = None) -> dict[str, Any]:
+    """patrolbot.ControlCommand: what the controller asked for, and what the protective layer let
+    out: `limit` (none, slow, stop, bumper, off), its cause, and the forward speed sent (m/s)."""
     return {"timestamp": stamp(t_ns), "v": float(v), "omega": float(omega), "left_vel": float(left_vel),
-            "right_vel": float(right_vel), "a_v": float(a_v), "a_omega": float(a_omega)}
+            "right_vel": float(right_vel), "a_v": float(a_v), "a_omega": float(a_omega), "limit": limit,
+            "limit_cause": limit_cause, "v_sent": float(v if v_sent is None else v_sent)}
 
 
 def timing(t_ns: int, period_s: float, late: int = 0, missed: int = 0,
@@ -298,10 +318,14 @@ def run_summary(t_ns: int, result: dict[str, Any]) -> dict[str, Any]:
 
 
 def sim_truth(t_ns: int, sim_time_s: float, x: float, y: float, theta: float, v: float,
-              omega: float) -> dict[str, Any]:
-    """patrolbot.SimTruth: the emulator's ground-truth pose."""
-    return {"timestamp": stamp(t_ns), "sim_time_s": float(sim_time_s), "x": float(x), "y": float(y),
-            "theta": float(theta), "v": float(v), "omega": float(omega)}
+              omega: float, map_pose: tuple[float, float, float] | None = None) -> dict[str, Any]:
+    """patrolbot.SimTruth: the emulator's ground-truth pose; `map` (the pose in the emulator's map)
+    only when it runs in one."""
+    out = {"timestamp": stamp(t_ns), "sim_time_s": float(sim_time_s), "x": float(x), "y": float(y),
+           "theta": float(theta), "v": float(v), "omega": float(omega)}
+    if map_pose is not None:
+        out["map"] = {"x": float(map_pose[0]), "y": float(map_pose[1]), "theta": float(map_pose[2])}
+    return out
 
 
 LOG_LEVELS = {"DEBUG": 1, "INFO": 2, "WARNING": 3, "ERROR": 4, "CRITICAL": 5, "FATAL": 5}

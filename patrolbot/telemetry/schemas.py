@@ -69,13 +69,37 @@ SCENE_ENTITY = _obj({
     "cubes": {"type": "array", "items": _obj({"pose": POSE, "size": VEC3, "color": COLOR})},
     "spheres": ANY_LIST,
     "cylinders": ANY_LIST,
-    "lines": ANY_LIST,
+    "lines": {"type": "array", "items": _obj({
+        # Foxglove's LineType enum: 0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST
+        "type": {"type": "integer", "enum": [0, 1, 2]}, "pose": POSE, "thickness": NUM,
+        "scale_invariant": BOOL, "points": {"type": "array", "items": VEC3}, "color": COLOR,
+        "colors": {"type": "array", "items": COLOR}, "indices": {"type": "array", "items": INT}})},
     "triangles": ANY_LIST,
     "texts": {"type": "array", "items": _obj({
         "pose": POSE, "billboard": BOOL, "font_size": NUM, "scale_invariant": BOOL, "color": COLOR,
         "text": STR})},
     "models": ANY_LIST,
 })
+
+# foxglove.PointCloud: points packed little-endian in `data` (base64 in JSON), one PackedElementField
+# per value of a point; the type is Foxglove's NumericType enum (7 FLOAT32, 8 FLOAT64, ...)
+PACKED_FIELD = _obj({"name": STR, "offset": {"type": "integer", "minimum": 0},
+                     "type": {"type": "integer", "enum": [0, 1, 2, 3, 4, 5, 6, 7, 8]}})
+SONAR_READING = _obj({"index": {"type": "integer", "minimum": 0}, "range_m": NUM, "echo": BOOL,
+                      "age_s": NUM, "x": NUM, "y": NUM, "heading": NUM})
+# The driver's protective layer: what limited the speed (ProtectStatus.limit), and what it sees.
+LIMIT: dict[str, Any] = {"type": "string", "enum": ["none", "slow", "stop", "bumper", "off"]}
+_INTS: dict[str, Any] = {"type": "array", "items": INT}
+PROTECTION = _obj(
+    {"enabled": BOOL, "limit": LIMIT, "cause": STR, "latched": BOOL, "clearance_m": NUM, "wanted_m_s": NUM,
+     "allowed_m_s": NUM, "ahead_m": NUM, "ahead_sonar": _INTS, "behind_m": NUM, "behind_sonar": _INTS},
+    optional=("ahead_m", "ahead_sonar", "behind_m", "behind_sonar"),  # no echo that way: left out
+)
+RUN_PROTECTION = _obj(
+    {"enabled": BOOL, "clearance_m": NUM, "limited_cycles": INT, "stopped_cycles": INT, "closest_m": NUM,
+     "first": STR, "last": STR, "waits": INT, "waited_s": NUM},
+    optional=("closest_m", "first", "last"),  # nothing seen / nothing limited: left out
+)
 
 _BODIES: dict[str, dict[str, Any]] = {
     "foxglove.PoseInFrame": _obj({"timestamp": TIME, "frame_id": STR, "pose": POSE}),
@@ -88,6 +112,11 @@ _BODIES: dict[str, dict[str, Any]] = {
                                                                                  "enum": [0, 1]},
                                                       "id": STR})},
         "entities": {"type": "array", "items": SCENE_ENTITY},
+    }),
+    "foxglove.PointCloud": _obj({
+        "timestamp": TIME, "frame_id": STR, "pose": POSE, "point_stride": {"type": "integer", "minimum": 0},
+        "fields": {"type": "array", "items": PACKED_FIELD},
+        "data": {"type": "string", "contentEncoding": "base64"},
     }),
     "foxglove.Log": _obj(
         {
@@ -122,6 +151,8 @@ _BODIES: dict[str, dict[str, Any]] = {
             "right_ticks": INT,
             "left_stall": BOOL,
             "right_stall": BOOL,
+            "front_bumpers": {"type": "array", "items": BOOL},
+            "rear_bumpers": {"type": "array", "items": BOOL},
         },
         optional=("left_ticks", "right_ticks"),
     ),
@@ -129,12 +160,18 @@ _BODIES: dict[str, dict[str, Any]] = {
         {"timestamp": TIME, "voltage": NUM, "state_of_charge": NUM, "charge_state": INT},
         optional=("state_of_charge", "charge_state"),
     ),
+    "patrolbot.Sonar": _obj(
+        {"timestamp": TIME, "frame_id": STR, "min_range_m": NUM, "max_range_m": NUM,
+         "readings": {"type": "array", "items": SONAR_READING}}
+    ),
     "patrolbot.Sip": _obj(
         {"timestamp": TIME, "ptype": INT, "fields": FREE_OBJ, "hex": HEX}
     ),
     "patrolbot.LinkHealth": _obj(
         {"timestamp": TIME, "state": STR, "counters": {"type": "object", "properties": {},
-                                                         "additionalProperties": NUM}}
+                                                         "additionalProperties": NUM},
+         "protection": PROTECTION},
+        optional=("protection",),
     ),
     "patrolbot.RobotInfo": _obj(
         {
@@ -161,6 +198,9 @@ _BODIES: dict[str, dict[str, Any]] = {
             "right_vel": NUM,
             "a_v": NUM,
             "a_omega": NUM,
+            "limit": LIMIT,
+            "limit_cause": STR,
+            "v_sent": NUM,
         }
     ),
     "patrolbot.LoopTiming": _obj(
@@ -195,7 +235,9 @@ _BODIES: dict[str, dict[str, Any]] = {
         optional=("metrics", "truth_metrics", "aborted", "reason"),
     ),
     "patrolbot.SimTruth": _obj(
-        {"timestamp": TIME, "sim_time_s": NUM, "x": NUM, "y": NUM, "theta": NUM, "v": NUM, "omega": NUM}
+        {"timestamp": TIME, "sim_time_s": NUM, "x": NUM, "y": NUM, "theta": NUM, "v": NUM, "omega": NUM,
+         "map": _obj({"x": NUM, "y": NUM, "theta": NUM})},
+        optional=("map",),
     ),
     "patrolbot.RunSummary": _obj(
         {
@@ -204,8 +246,9 @@ _BODIES: dict[str, dict[str, Any]] = {
             "truth_metrics": TABLE2,
             "aborted": BOOL,
             "reason": STR,
+            "protection": RUN_PROTECTION,
         },
-        optional=("truth_metrics", "reason"),
+        optional=("truth_metrics", "reason", "protection"),  # protection: not in older logs
         extra=True,  # the rest of `patrolbot run --json` (cycles, timing, controller, ...), as it is
     ),
     "patrolbot.Command": _obj(
