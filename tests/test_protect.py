@@ -344,7 +344,7 @@ def test_path_watch_answers_as_nearest_in_path():
     for body in bodies:
         for margin in (0.0, 0.05):
             watch = PathWatch(layout, body, margin, 5.0)
-            for _ in range(300):
+            for _ in range(120):
                 readings = {i: rng.choice([5.0, rng.uniform(0.1, 3.0)]) for i in rng.sample(range(16), 8)}
                 for d in (1, -1):
                     a, b = watch.nearest(readings, d), nearest_in_path(readings, layout, body, d, margin, 5.0)

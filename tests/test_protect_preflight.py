@@ -85,6 +85,7 @@ def test_a_real_robot_is_checked_at_the_map_pose_it_is_given(maps):
         build_plan(RunRequest("sim://", "fig5", map=maps["room"], map_pose=(0.0, 0.0, 0.0)))
 
 
+@pytest.mark.slow  # subprocesses
 def test_the_command_line_refuses_it_with_exit_78_and_one_line(maps):
     lsock = socket.socket()
     lsock.bind(("127.0.0.1", 0))
@@ -129,6 +130,7 @@ def test_protect_and_clearance_come_from_flags_and_serve_config(tmp_path):
         _serve_config.apply(build_parser().parse_args(["serve", "--config", str(f)]))
 
 
+@pytest.mark.slow  # subprocesses
 def test_drive_with_protect_off_warns_and_a_bad_clearance_is_refused():
     p = cli("drive", "sim://", "--vel", "100", "--duration", "0.3", "--protect", "off")
     assert p.returncode == 0 and "protection is off" in p.stderr, p.stderr
@@ -138,6 +140,7 @@ def test_drive_with_protect_off_warns_and_a_bad_clearance_is_refused():
              "robot driven directly")
 
 
+@pytest.mark.slow  # subprocesses
 def test_a_run_with_protect_off_says_so_in_json_and_under_table_ii(tmp_path):
     import json
 
