@@ -73,8 +73,9 @@ class ProtectStatus:
     """What the layer decided last. `limit`: what limited the last motion command (none, slow,
     stop, bumper; off when the layer is off); `cause` names it ('obstacle 0.24 m ahead (sonar 3,
     4)'); `ahead`/`behind`: the nearest echo in the body's path each way; `wanted_m_s` and
-    `allowed_m_s`: the forward speed asked for and the one that went out; `latched`: the motors are
-    off after a bumper contact until enabled; `changes` counts the changes of `limit`."""
+    `allowed_m_s`: the forward speed asked for and the one that went out (for a MOVE its distance,
+    m); `latched`: the motors are off after a bumper contact until enabled; `changes` counts the
+    changes of `limit`."""
 
     enabled: bool
     limit: str = "none"
@@ -141,7 +142,6 @@ class Protector:
         self._readings: dict[int, tuple[float, float, float, float]] = {}
         self._travel = 0.0
         self._last_xy: tuple[float, float] | None = None
-        self._heading = 0.0
         self._ahead: PathObstacle | None = None
         self._behind: PathObstacle | None = None
         self._cap_fwd = self._cap_back = math.inf
@@ -184,8 +184,9 @@ class Protector:
         self._decel = decel / 1000.0
         if not self.enabled:
             self._set_limit("off", "protection off")
-            log.warning("protection is off: the sonar does not slow %s down near obstacles and a bumper "
-                        "does not stop it", self._intake.info.robot if self._intake.info else "the robot")
+            who = self._intake.info.robot if self._intake.info else "the robot"
+            log.warning("protection is off for %s: its sonar does not slow it down near obstacles and a "
+                        "bumper does not stop it", who)
         elif self._limit == "off":
             self._set_limit("none", "")
 
@@ -389,7 +390,6 @@ class Protector:
         if self._last_xy is not None:
             self._travel += math.hypot(xy[0] - self._last_xy[0], xy[1] - self._last_xy[1])
         self._last_xy = xy
-        self._heading = st.theta_cont
         table = self._readings
         for i, r in st.sonar.items():
             if r > 0.0 and i not in self._skip:
