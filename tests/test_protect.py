@@ -302,7 +302,8 @@ def test_its_reports_validate_against_the_schemas_with_one_type_a_field():
     payloads = {
         "state/link": r.link(1, "connected", {"sips": 3}, st.as_dict()),
         "control/command": r.command(1, 0.4, 0.0, 0.4, 0.4, 0.0, 0.0, st.limit, st.cause, st.allowed_m_s),
-        "control/summary": r.run_summary(1, {"metrics": {**dict.fromkeys(METRICS, 0.1), "convergence_s": None},
+        "control/summary": r.run_summary(1, {"metrics": {**dict.fromkeys(METRICS, 0.1),
+                                                         "convergence_s": None},
                                              "truth_metrics": None,
                                              "aborted": True,
                                              "reason": st.cause, "protection": tally.summary()}),
