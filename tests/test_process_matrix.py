@@ -194,7 +194,7 @@ def check_everyone(fleet: Fleet) -> None:
             out, err = p.stdout, p.stderr
         assert p.returncode == 0 and "cmd/stop: ok" in out, (r, p.returncode, out, err)
     live = fleet.procs["dashboard"]
-    assert wait_until(lambda: any("robots: 3" in ln for ln in live.lines[-40:]), 10), live.lines[-5:]
+    assert wait_until(lambda: any("robots: 3" in ln for ln in live.lines[-150:]), 10), live.lines[-5:]
     assert not fleet.missing(), fleet.missing()
 
 

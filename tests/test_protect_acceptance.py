@@ -265,7 +265,8 @@ def test_teleop_r_ends_a_bumper_latch(tmp_path):
         assert "BUMPER front bumper 3 pressed" in term.text()
         term.send(" ")
         term.send("w")
-        term.wait_for(r"motors OFF \|.*refused: ")  # (the status line is cut at 80 columns)
+        term.wait_for(r"motors OFF  e-stop button released")
+        term.wait_for(r"message   refused: front bumper 3 pressed, motors disabled \(r to enable\)")
         n = len(term.text())
         term.send("r")
         term.send("s")  # backwards, away from the pole

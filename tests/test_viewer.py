@@ -156,7 +156,9 @@ def run_log(tmp_path_factory) -> tuple[Path, object]:
     from patrolbot.app.runner import run_tracking
 
     log = tmp_path_factory.mktemp("viewer") / "run.mcap"
-    result = run_tracking(plan_run("sim://", "circle", settle_s=1.0, log_path=log))
+    # in a map (its scene, the sonar, map -> odom), the circle clear of the walls
+    result = run_tracking(plan_run("sim://", "circle", settle_s=1.0, log_path=log, map="room",
+                                   start=(-1.0, -1.5, 0.0)))
     assert not result.aborted
     return log, result
 
@@ -168,7 +170,8 @@ def test_a_run_log_is_what_the_viewer_reads(run_log):
     stored, found = mcap_viewer_problems(log)
     assert found == []
     assert {"patrolbot.RobotInfo", "patrolbot.Odometry", "patrolbot.Wheels", "patrolbot.Battery",
-            "patrolbot.LoopTiming", "patrolbot.RunSummary", "foxglove.SceneUpdate"} <= set(stored)
+            "patrolbot.LoopTiming", "patrolbot.RunSummary", "foxglove.SceneUpdate", "patrolbot.Sonar",
+            "foxglove.PointCloud"} <= set(stored)
     for name, data in stored.items():
         assert data == schema_bytes(name), name
 

@@ -173,9 +173,27 @@ def take_signals(command: str) -> Any:
     return None
 
 
+# A list of numbers that starts with a minus sign (`--start -1,0,90`, `--initial-error -0.1,0,0`):
+# argparse takes it for an option (only a single negative number is recognised as a value).
+_NUMBER_LIST = re.compile(r"^-\d*\.?\d+(?:[eE][-+]?\d+)?(?:,-?\d*\.?\d+(?:[eE][-+]?\d+)?)+$")
+
+
+def glue_number_lists(argv: list[str]) -> list[str]:
+    """`--flag -1,0,90` -> `--flag=-1,0,90`, so that a coordinate list with a negative first value
+    is read as the flag's value, not as an unknown option."""
+    out: list[str] = []
+    for arg in argv:
+        prev = out[-1] if out else ""
+        if _NUMBER_LIST.match(arg) and prev.startswith("--") and "=" not in prev and prev != "--":
+            out[-1] = f"{prev}={arg}"
+        else:
+            out.append(arg)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(glue_number_lists(sys.argv[1:] if argv is None else list(argv)))
     logging.basicConfig(
         level=getattr(logging, args.log_level), stream=sys.stderr,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
