@@ -53,6 +53,25 @@ def test_drive_at_a_wall_stops_between_20_and_30_cm(tmp_path):
     assert abs(final["y"]) < 0.01  # straight at it, not round it
     assert out["protection"]["limit"] == "stop" and out["protection"]["ahead_sonar"] == [3, 4]
     assert "stopped: obstacle 0.2" in p.stderr and "ahead (sonar 3, 4)" in p.stderr  # the driver's warning
+    assert out["contact"] == {"stall_sips": {"left": 0, "right": 0}, "front_bumpers": [], "rear_bumpers": []}
+
+
+def test_drive_with_protection_off_says_it_touched_the_wall(tmp_path):
+    """0.3 m/s at the wall, the layer off: the drive ends in contact, and says so (both stall bits
+    while the motors pushed, the front bumper segments that closed)."""
+    path = write_map(tmp_path, "wall", lines=[(WALL_X, -2.0, WALL_X, 2.0), *ROOM[:1]])
+    p = cli("drive", "sim://", "--map", str(path), "--vel", "300", "--duration", "14", "--protect", "off")
+    assert p.returncode == 0, p.stderr
+    line = next(ln for ln in p.stdout.splitlines() if ln.startswith("contact "))
+    assert "left wheel stalled in" in line and "right wheel stalled in" in line and "front bumper" in line
+    p = cli("drive", "sim://", "--map", str(path), "--vel", "300", "--duration", "14", "--protect", "off",
+            "--json")
+    out = json.loads(p.stdout)
+    gap = WALL_X - (out["truth_final"]["x"] + BODY.front)
+    assert -0.005 <= gap <= 0.02, gap  # at the wall, never through it
+    c = out["contact"]
+    assert c["stall_sips"]["left"] > 0 and c["stall_sips"]["right"] > 0 and c["front_bumpers"], c
+    assert c["rear_bumpers"] == []
 
 
 def test_a_fig5_run_stops_before_a_box_with_the_obstacle_reason(tmp_path):

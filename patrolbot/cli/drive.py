@@ -6,11 +6,15 @@ import argparse
 import json
 import math
 import sys
+from typing import TYPE_CHECKING
 
 from ..app import preflight
 from ..errors import LinkError, Terminated, UsageError
 from ._common import add_protect_arguments, add_robot_argument, open_robot_from_args
 from .exits import EXIT_INTERRUPTED, EXIT_TERMINATED
+
+if TYPE_CHECKING:
+    from ..driver.state import RobotState
 
 SETTLE_S = 3.0  # robot-time allowance to come to rest after the stop
 
@@ -78,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     interrupted: str | None = None
     sent = False
     start = last = None
+    contact = _Contact()
     try:
         lim = robot.limits  # refused above the robot's limits, never clipped
         if wheels is not None:
@@ -95,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
             sent = (robot.vel2(*wheels) if wheels is not None else robot.vel_rotvel(args.vel, args.rotvel))
             while last.robot_time - t0 < args.duration:
                 last = robot.next_state(timeout=2.0)
+                contact.add(last)
                 sips += 1
                 p = _pose(last)
                 distance += math.hypot(p.x - prev.x, p.y - prev.y)
@@ -141,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
         "sips": sips,
         "checksum_errors": health.checksum_errors,
         "protection": prot.as_dict(),
+        "contact": contact.as_dict(),
     }
     code = {None: 0, "SIGINT": EXIT_INTERRUPTED, "SIGTERM": EXIT_TERMINATED}[interrupted]
     if args.json:
@@ -156,7 +163,38 @@ def run(args: argparse.Namespace) -> int:
     print(f"driven  {distance:.3f} m in {driven} ({sips} SIPs){rest}")
     if prot.limit in ("slow", "stop", "bumper"):
         print(f"limited by the protective layer ({prot.limit}): {prot.cause}")
+    if contact.text():
+        print(f"contact {contact.text()}")
     if interrupted:
         print(f"interrupted ({interrupted}): robot stopped{'' if stopped else ' (still slowing down)'}, "
               "motors disabled, link closed")
     return code
+
+
+class _Contact:
+    """What the SIPs said of contact during the drive: the stall bits (the wheels pushing and not
+    turning) and the bumper segments that closed, at any time (after the stop they open again)."""
+
+    def __init__(self) -> None:
+        self.stall_s = {"left": 0, "right": 0}
+        self.front: set[int] = set()
+        self.rear: set[int] = set()
+
+    def add(self, st: RobotState) -> None:
+        self.stall_s["left"] += bool(st.stall_left)
+        self.stall_s["right"] += bool(st.stall_right)
+        self.front.update(i for i, b in enumerate(st.bumpers_front) if b)
+        self.rear.update(i for i, b in enumerate(st.bumpers_rear) if b)
+
+    def as_dict(self) -> dict[str, object]:
+        """SIPs with each stall bit set, and the bumper segments that closed (front 0: leftmost)."""
+        return {"stall_sips": dict(self.stall_s), "front_bumpers": sorted(self.front),
+                "rear_bumpers": sorted(self.rear)}
+
+    def text(self) -> str:
+        parts = [f"{side} wheel stalled in {n} SIPs" for side, n in self.stall_s.items() if n]
+        if self.front:
+            parts.append("front bumper " + ", ".join(map(str, sorted(self.front))) + " pressed")
+        if self.rear:
+            parts.append("rear bumper " + ", ".join(map(str, sorted(self.rear))) + " pressed")
+        return "; ".join(parts)
