@@ -18,6 +18,10 @@ python .ci/split_suite.py 2 > "$work/groups" || exit 1
 mapfile -t groups < "$work/groups"
 echo "== suite: two halves at once (${#groups[0]} and ${#groups[1]} characters of file names)"
 start=$(date +%s)
+# job control on: the halves run as jobs of their own, so SIGINT is not ignored in them (a shell
+# without it starts background commands with SIGINT ignored, and the tests that stop a program with
+# Ctrl-C would see a program that cannot be stopped so)
+set -m
 # shellcheck disable=SC2086  # the file lists are split on purpose
 ip netns exec "$ns_a" pytest -p no:cacheprovider ${groups[0]} > "$work/a.log" 2>&1 &
 pid_a=$!

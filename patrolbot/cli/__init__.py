@@ -9,8 +9,10 @@ silently disappears.
 from __future__ import annotations
 
 import argparse
+import atexit
 import difflib
 import logging
+import os
 import re
 import signal
 import sys
@@ -219,6 +221,24 @@ def main(argv: list[str] | None = None) -> int:
         use_configs_dir(previous_configs)  # main() called in-process (tests) leaves no trace
         if previous_sigint is not None:
             signal.signal(signal.SIGINT, previous_sigint)
+
+
+def entry() -> NoReturn:
+    """The `patrolbot` program: `main()`, then the exit handlers, then the process ends without the
+    interpreter's finalisation. Zenoh runs native threads that call back into Python (subscribers,
+    queryables, liveliness); one that does so while the interpreter is being torn down is ended by
+    Python in a way the native code cannot unwind through, and the process aborts ("FATAL:
+    exception not rethrown", SIGABRT) after a clean shutdown. Everything of ours is closed by then:
+    the sessions, the logs (closed by their commands), the hub (an exit handler)."""
+    code = main()
+    try:
+        atexit._run_exitfuncs()
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except BrokenPipeError:
+        pass
+    os._exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover
