@@ -154,6 +154,7 @@ class Protector:
         self._cause = "" if self.enabled else "protection off"
         self._wanted = self._allowed = 0.0
         self._changes = 0
+        self._status: tuple[tuple[object, ...], ProtectStatus] | None = None  # status()'s last
 
     # ---- what it is set up with ----------------------------------------------------------------
 
@@ -207,9 +208,14 @@ class Protector:
         return self._latch
 
     def status(self) -> ProtectStatus:
-        return ProtectStatus(self.enabled, self._limit, self._cause, self._ahead, self._behind,
-                             self._wanted, self._allowed, bool(self._latch), self.settings.clearance_m,
-                             self._changes)
+        # asked every cycle and mostly unchanged: the last one again while its fields are equal (it
+        # is frozen), so the loop and the telemetry build nothing for a robot in open space
+        fields = (self.enabled, self._limit, self._cause, self._ahead, self._behind, self._wanted,
+                  self._allowed, bool(self._latch), self.settings.clearance_m, self._changes)
+        last = self._status
+        if last is None or last[0] != fields:
+            last = self._status = (fields, ProtectStatus(*fields))
+        return last[1]
 
     def _set_limit(self, limit: str, cause: str) -> None:
         if limit != self._limit:

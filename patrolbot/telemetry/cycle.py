@@ -72,6 +72,8 @@ class CycleRecords:
     def __init__(self, robot_id: str, root: str = ROOT) -> None:
         rid = check_robot_id(robot_id)
         self.routes = {s: (f"{root}/{rid}/{s}", STREAMS[s]) for s in (*_STATE, *_CONTROL, "sim/truth")}
+        self._prot_of: Any = None  # the protection status last turned into a dict, and that dict
+        self._prot: dict[str, object] | None = None
 
     def build(self, t_ns: int, st: Any, pose: tuple[float, float, float], pose_source: str, health: Any,
               ref: Any, out: Any, *, wheel_radius: float, period_s: float, late: int, missed: int,
@@ -91,7 +93,13 @@ class CycleRecords:
         av, aw = float(out.a_v), float(out.a_w)
         period = float(period_s)
         limit, cause, v_sent = command_limit(out, protection)
-        prot = None if protection is None else protection.as_dict()
+        if protection is None:
+            prot = None
+        elif protection is self._prot_of:  # the layer's status object is reused while unchanged
+            prot = self._prot
+        else:
+            prot = self._prot = protection.as_dict()
+            self._prot_of = protection
         lat = None if sip_to_command_s is None else float(sip_to_command_s)
         enc = st.enc_pose
         total = (x + y + th + v + w + rt + rx + ry + rth + rv + rw + xe + ye + the + s1 + s2 + vc + wc + lv
