@@ -4,6 +4,7 @@ configs/robots/, a fleet may mix them) until SIGINT/SIGTERM."""
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import signal
 import sys
@@ -203,6 +204,11 @@ def run(args: argparse.Namespace) -> int:
             # The robot thread has the process to itself: it may busy-poll between lockstep steps.
             server.lockstep_spin_s = LOCKSTEP_SPIN_S if server.allow_lockstep and server.robots == 1 else 0.0
         server.start()
+        # What start-up made (modules, parameter sets, the map and its index) lives as long as the
+        # process: frozen, a full garbage collection does not walk it again, which would hold the
+        # GIL every robot thread of the process needs for its next SIP.
+        gc.collect()
+        gc.freeze()
     except BaseException:
         if truth is not None:
             truth.close()
