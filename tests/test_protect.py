@@ -353,3 +353,25 @@ def test_path_watch_answers_as_nearest_in_path():
                     assert (a is None) == (b is None)
                     if a is not None:
                         assert a.sonar == b.sonar and a.distance_m == pytest.approx(b.distance_m, abs=1e-6)
+
+
+def test_path_watch_repeats_its_answer_only_for_the_same_echoes():
+    """A robot at rest gets the last answer again; any change of an echo (a dict changed in place
+    too) is worked out afresh, never a stale obstacle."""
+    from patrolbot.world import PathWatch, nearest_in_path
+
+    layout = SonarLayout.from_degrees([(x / 1000, y / 1000, th) for x, y, th in PARAMS.sonar.units])
+    body = Body.from_points(PARAMS.body.polygon_m)
+    watch = PathWatch(layout, body, 0.05, 5.0)
+    readings = {3: 0.8, 4: 0.9, 11: 1.5, 12: 5.0}
+    first = watch.both(readings)
+    assert first[0] is not None and first[0].sonar == (3,)
+    assert watch.both(dict(readings)) == first
+    readings[3] = 0.4  # the same dict, changed in place
+    ahead, _ = watch.both(readings)
+    want = nearest_in_path(readings, layout, body, 1, 0.05, 5.0)
+    assert ahead is not None and want is not None
+    assert ahead.distance_m == pytest.approx(want.distance_m, abs=1e-9) and ahead.sonar == want.sonar
+    assert ahead.distance_m < first[0].distance_m
+    readings.update({3: 5.0, 4: 5.0})  # the echoes ahead gone: nothing ahead any more
+    assert watch.both(readings)[0] is None and watch.both({}) == (None, None)

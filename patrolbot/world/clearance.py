@@ -249,40 +249,49 @@ class PathWatch:
         knots = np.unique(np.concatenate([v[:, 1], v[:, 1] - 1e-7, v[:, 1] + 1e-7]))
         self._ky = knots[(knots >= self._ylo) & (knots <= self._yhi)]
         self._kx = {d: body.extent(self._ky, d) for d in (1, -1)}
+        self._last_in: list[tuple[int, float]] | None = None  # the last call's echoes and its answer
+        self._last_out: tuple[PathObstacle | None, PathObstacle | None] = (None, None)
 
     def nearest(self, readings: Mapping[int, float], direction: int = 1) -> PathObstacle | None:
         """As `nearest_in_path(readings, layout, body, direction, margin_m, max_range, cone_deg, tie_m)`."""
         return self.both(readings)[0 if direction >= 0 else 1]
 
     def both(self, readings: Mapping[int, float]) -> tuple[PathObstacle | None, PathObstacle | None]:
-        """The nearest echo in the path ahead and the one behind, from one pass over the readings."""
+        """The nearest echo in the path ahead and the one behind, from one pass over the readings.
+        The same readings as the last call (a robot at rest) get the last answer without the work."""
         n = len(self.layout)
         top = self.max_range - 1e-9
-        r = np.full(n, np.nan)
-        for i, v in readings.items():
-            if 0 <= i < n and math.isfinite(v) and v < top:
-                r[i] = v
-        rows = np.flatnonzero(np.isfinite(r))
-        if not len(rows):
-            return None, None
-        rng = r[rows, None]
-        px = self._tx[rows] + rng * self._c[rows]
-        py = self._ty[rows] + rng * self._s[rows]
+        isfinite = math.isfinite
+        echoes = sorted((i, v) for i, v in readings.items() if 0 <= i < n and isfinite(v) and v < top)
+        if echoes == self._last_in:
+            return self._last_out
+        self._last_in = echoes
+        self._last_out = self._both(echoes) if echoes else (None, None)
+        return self._last_out
+
+    def _both(self, echoes: list[tuple[int, float]]) -> tuple[PathObstacle | None, PathObstacle | None]:
+        rows = [i for i, _ in echoes]
+        at = np.array(rows)
+        rng = np.array([v for _, v in echoes], dtype=np.float64)[:, None]
+        px = self._tx.take(at, axis=0) + rng * self._c.take(at, axis=0)
+        py = self._ty.take(at, axis=0) + rng * self._s.take(at, axis=0)
         m = self.margin_m
         across = (py >= self._ylo - m) & (py <= self._yhi + m)
         yc = np.clip(py, self._ylo, self._yhi)
         out: list[PathObstacle | None] = []
         for sign in (1, -1):
-            inside = across & (sign * px > 0)
+            inside = across & (px > 0) if sign > 0 else across & (px < 0)
             if not inside.any():
                 out.append(None)
                 continue
             ext = np.interp(yc, self._ky, self._kx[sign])
-            gap = np.where(inside, np.maximum(sign * (px - ext), 0.0), np.inf)
+            gap = px - ext if sign > 0 else ext - px
+            np.maximum(gap, 0.0, out=gap)
+            gap[~inside] = np.inf
             per = gap.min(axis=1)
-            j = int(np.argmin(per))
+            j = int(per.argmin())
             best = float(per[j])
-            k = int(np.argmin(gap[j]))
-            who = tuple(int(rows[i]) for i in np.flatnonzero(per <= best + self.tie_m))
+            k = int(gap[j].argmin())
+            who = tuple(rows[i] for i in np.flatnonzero(per <= best + self.tie_m).tolist())
             out.append(PathObstacle(best, who, (float(px[j, k]), float(py[j, k]))))
         return out[0], out[1]
