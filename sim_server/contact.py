@@ -184,17 +184,21 @@ class ContactGuard:
         ax, ay = poly[:, 0], poly[:, 1]
         bx, by = np.roll(ax, -1), np.roll(ay, -1)
         best = LOOK_M
+        # the wall ends and the points against the body's edges in one call (each array operation
+        # costs more than the arithmetic on these few hundred pairs); the points less their radius
+        near = np.take(w.points, pts, axis=0) if len(pts) else np.zeros((0, 2))
         if len(segs):
             seg = np.take(w.segments, segs, axis=0)
             corner = point_segment_distance(ax[:, None], ay[:, None], seg[:, 0], seg[:, 1], seg[:, 2],
                                             seg[:, 3])
-            ends = np.concatenate((seg[:, 0:2], seg[:, 2:4]))
-            end = point_segment_distance(ends[:, 0:1], ends[:, 1:2], ax, ay, bx, by)
-            best = min(best, float(corner.min()), float(end.min()))
-        if len(pts):
-            pt = np.take(w.points, pts, axis=0)
-            d = point_segment_distance(pt[:, 0:1], pt[:, 1:2], ax, ay, bx, by)
-            best = min(best, float(d.min()) - w.point_radius)
+            best = min(best, float(corner.min()))
+            near = np.concatenate((seg[:, 0:2], seg[:, 2:4], near))
+        d = point_segment_distance(near[:, 0:1], near[:, 1:2], ax, ay, bx, by).min(axis=1)
+        n_ends = 2 * len(segs)
+        if n_ends:
+            best = min(best, float(d[:n_ends].min()))
+        if len(d) > n_ends:
+            best = min(best, float(d[n_ends:].min()) - w.point_radius)
         return max(best, 0.0)
 
     # ------------------------------------------------------------------------- near an obstacle

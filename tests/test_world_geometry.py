@@ -190,3 +190,25 @@ def test_free_radius_never_promises_more_room_than_there_is(seed):
         seen_room |= free > 0
     assert seen_room  # an open stretch of the map gets a radius: the shortcut is used
     assert w.free_radius(1e6, 1e6) == 0.0
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_rays_from_just_outside_the_grid_find_what_a_loop_finds(seed):
+    """Origins a fraction of a cell (and more) left of and below the grid, rays going in and along
+    its edges: the cells they sample are the grid's, never one short."""
+    w, _, segs, pts = random_world(seed, 40, 300)
+    rng = np.random.default_rng(seed)
+    frac = np.array([0.01, 0.5, 0.99, 1.0, 1.5, 3.0])
+    n = 120
+    f = rng.choice(frac, n)
+    left = rng.random(n) < 0.5
+    ox = np.where(left, w.x0 - f * w.cell, rng.uniform(w.x0, w.x0 + w.nx * w.cell, n))
+    oy = np.where(left, rng.uniform(w.y0, w.y0 + w.ny * w.cell, n), w.y0 - f * w.cell)
+    h = rng.uniform(-math.pi / 2, math.pi / 2, n)
+    h = np.where(left, h, h + math.pi / 2)  # into the grid
+    h[:8] = [0.0, math.pi / 2, math.pi / 4, -math.pi / 4, 0.0, math.pi / 2, 3 * math.pi / 4, math.pi / 4]
+    dx, dy = np.cos(h), np.sin(h)
+    got = w.raycast(ox, oy, dx, dy, 5.0).distance
+    all_segs = np.vstack([segs, np.array([s for b in w.map.boxes for s in b.segments()])])
+    ref = np.array([reference_ray(ox[i], oy[i], dx[i], dy[i], all_segs, pts, 0.02, 5.0) for i in range(n)])
+    assert got == pytest.approx(ref, abs=1e-9)

@@ -114,6 +114,9 @@ class World:
         self._half_steps = np.arange(int(math.ceil(2 * 5.0 / self.cell)) + 2) * 0.5  # a 5 m ray's samples
         e = self.segments
         self._seg_ae = np.column_stack((e[:, 0], e[:, 1], e[:, 2] - e[:, 0], e[:, 3] - e[:, 1]))  # a, b - a
+        # the same rows in the order they are filed, cell by cell: a ray's candidates in one take
+        self._seg_ae_filed = self._seg_ae[self._seg_items]
+        self._pt_filed = self.points.reshape(-1, 2)[self._pt_items]
         self._clear = self._clear_cells()
 
     # ------------------------------------------------------------------------------- building
@@ -252,33 +255,38 @@ class World:
         c = self.cell
         step = c / 2.0
         k = int(math.ceil(max_range / step)) + 1
-        # sample positions in cells, x and y together: (2, rays, samples)
+        # sample positions in cells, x and y together: (2, rays, samples). Truncation, not floor: a
+        # sample less than a cell left of (or below) the grid lands in its first column (row), a cell
+        # more looked at, never one fewer; one farther out stays outside
         t = self._half_steps[:k] if k <= len(self._half_steps) else np.arange(k) * 0.5
         o = (rays[:, 0:2].T - self._origin) / c
-        ij = np.floor(o[:, :, None] + rays[:, 2:4].T[:, :, None] * t).astype(np.int64)
+        ij = (o[:, :, None] + rays[:, 2:4].T[:, :, None] * t).astype(np.int64)
         ix, iy = ij[0], ij[1]
         cell = iy * self.nx + ix
         # a negative index is a huge unsigned one: one comparison a side keeps the grid's cells
         ok = (ix.view(np.uint64) < self.nx) & (iy.view(np.uint64) < self.ny)
         ok[:, 1:] &= cell[:, 1:] != cell[:, :-1]  # a cell sampled twice in a row is looked at once
-        pray, psample = np.nonzero(ok)
-        pcell = cell[pray, psample]
+        flat = np.flatnonzero(ok)  # ray by ray, each ray's samples in order
+        pcell = cell.ravel()[flat]
+        pray = flat // k
 
         best = np.full(nr, float(max_range))
         s0 = self._seg_start[pcell]
         cnt = self._seg_count[pcell]
         sray = np.repeat(pray, cnt)
-        sitem = self._seg_items[ragged_arange(s0, cnt)]
-        # take: row indexing by an array is much slower
-        sd = _ray_seg(np.take(rays, sray, axis=0), np.take(self._seg_ae, sitem, axis=0))
+        filed = ragged_arange(s0, cnt)
+        sitem = self._seg_items[filed] if detail else filed
+        # take: row indexing by an array is much slower; the rows filed cell by cell save a take
+        sd = _ray_seg(np.take(rays, sray, axis=0), np.take(self._seg_ae_filed, filed, axis=0))
         np.minimum.at(best, sray, sd)
 
-        keep = psample * step <= best[pray] + step / 2.0  # a cell first sampled beyond the nearest wall
-        kcell = pcell[keep]  # cannot hold a nearer point
+        keep = (flat - pray * k) * step <= best[pray] + step / 2.0  # a cell first sampled beyond the
+        kcell = pcell[keep]  # nearest wall cannot hold a nearer point
         pcnt = self._pt_count[kcell]
         qray = np.repeat(pray[keep], pcnt)
-        qitem = self._pt_items[ragged_arange(self._pt_start[kcell], pcnt)]
-        qd = _ray_disc(np.take(rays, qray, axis=0), np.take(self.points, qitem, axis=0), self.point_radius)
+        filed = ragged_arange(self._pt_start[kcell], pcnt)
+        qitem = self._pt_items[filed] if detail else filed
+        qd = _ray_disc(np.take(rays, qray, axis=0), np.take(self._pt_filed, filed, axis=0), self.point_radius)
         seg_best = best.copy() if detail else best
         np.minimum.at(best, qray, qd)
         if not detail:
