@@ -7,11 +7,14 @@ with no map (no echo: the layer passes every command unchanged) and one with the
 (`--protect off`). Per command: `Robot.vel_rotvel(300, 10)` through the whole command path
 (builder, clip, submit, guard, the session's hold). Per state: the layer's work on a new state
 (readings folded in, the nearest echo in the path ahead and behind, the caps) on that robot's
-latest state. Times are this thread's CPU time per call, the median of several rounds.
+latest state, the same state again and again (a robot at rest: the layer answers repeated
+readings from its last answer), and a state whose readings change every time (a robot driving).
+Times are this thread's CPU time per call, the median of several rounds.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import statistics
 import time
 from collections.abc import Callable
@@ -73,8 +76,17 @@ def run(quick: bool = False, **_: Any) -> dict[str, Any]:
             def sense(s: Any = st, p: Any = layer) -> object:
                 return p.on_state(s)
 
+            # a robot driving: every state's readings differ from the last one's (by 1 mm here)
+            moved = (st, dataclasses.replace(st, sonar={i: r - 0.001 for i, r in st.sonar.items()}))
+            turn = [0]
+
+            def sense_moving(s: Any = moved, p: Any = layer, k: list[int] = turn) -> object:
+                k[0] ^= 1
+                return p.on_state(s[k[0]])
+
             with robot._lock:
                 res[f"state_us_{kind}"] = _per_call_us(sense, n_state)
+                res[f"state_moving_us_{kind}"] = _per_call_us(sense_moving, n_state)
         finally:
             robot.close()
     return res
@@ -86,6 +98,8 @@ def table(res: dict[str, Any]) -> str:
          res["command_us_echo"], res["command_us_off"]],
         ["per state: the layer's sensing and caps (us)", res["state_us_none"], res["state_us_echo"],
          res["state_us_off"]],
+        ["per state, the readings changing every state (us)", res["state_moving_us_none"],
+         res["state_moving_us_echo"], res["state_moving_us_off"]],
         ["sonar readings in the state", res["readings_none"], res["readings_echo"], res["readings_off"]],
         ["what limited the command", res["limit_none"], res["limit_echo"], res["limit_off"]],
     ]
