@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import re
 import time
 
 import pytest
@@ -84,7 +85,10 @@ def test_cli_replay_prefix_rate_and_timing(tmp_path, zenoh_pair, capsys):
     t0 = time.monotonic()
     assert main(["replay", str(tmp_path / "run.mcap"), "--rate", "0", "--robot-id", "pb9",
                  "--zenoh-connect", ep]) == 0
-    assert time.monotonic() - t0 < 0.9 * wall
+    # the replays' own timing (from the first message out to the last; the wall time above also
+    # holds the session's opening, which a loaded machine stretches): at once, not over ~1 s
+    fast = float(re.search(r"replayed 200 messages in ([0-9.]+) s", capsys.readouterr().err).group(1))
+    assert fast < 0.5 * float(re.search(r"replayed 200 messages in ([0-9.]+) s", err).group(1)), (fast, err)
     # two subscribers of the same samples: each gets them on its own schedule, so wait for both
     assert wait_until(lambda: len(renamed) == 200 and len(got) == 400, 5.0), (len(renamed), len(got))
     assert renamed.keys()[0] == "replay/pb9/state/pose" and len(got) == 400 and len(live) == 0
