@@ -13,7 +13,7 @@ from typing import Any
 
 import zenoh
 from helpers_extras import require
-from helpers_serve import Emulator, endpoint, free_port, loopback_conf, wait_until
+from helpers_serve import Emulator, ServingThread, endpoint, free_port, loopback_conf, wait_until
 
 require("ros2")  # a test module importing this helper is skipped, with the reason, without the extra
 
@@ -181,7 +181,7 @@ class TwistPublisher:
             t.undeclare()
 
 
-class Ros2Service:
+class Ros2Service(ServingThread):
     """`RobotService` with the ROS 2 extension, serving `url`, its session on a free loopback port."""
 
     def __init__(self, url: str, ros2: dict[str, Any] | None = None, zconf: zenoh.Config | None = None,
@@ -202,27 +202,10 @@ class Ros2Service:
             robot.connect()
             return robot
 
-        self.service = RobotService(open_robot, ServiceOptions(**options),
-                                    zenoh_session=lambda: zenoh.open(conf),
-                                    extensions=[ros2_extension(self.options)])
-        self.error: BaseException | None = None
-        self.thread = threading.Thread(target=self._run, name="test-serve-ros2", daemon=True)
-        self.thread.start()
-        assert self.service.ready.wait(15), "the service did not become ready"
+        super().__init__(RobotService(open_robot, ServiceOptions(**options),
+                                      zenoh_session=lambda: zenoh.open(conf),
+                                      extensions=[ros2_extension(self.options)]), name="test-serve-ros2")
         self.node = self.service.extensions[0]
-
-    def _run(self) -> None:
-        try:
-            self.service.serve()
-        except BaseException as exc:
-            self.error = exc
-
-    def stop(self) -> None:
-        self.service.request_stop()
-        self.thread.join(10)
-        assert not self.thread.is_alive(), "the service did not stop"
-        if self.error is not None:
-            raise self.error
 
 
 def ros_session(ep: str | None = None, *, listen: str | None = None, **extra: Any) -> zenoh.Session:

@@ -67,7 +67,33 @@ def payloads(col: Collector, stream: str, robot: str = RID) -> list[dict]:
         return [json.loads(d) for k, _, d in col.samples if k == key]
 
 
-class ServiceThread:
+class ServingThread:
+    """Runs `service.serve()` in a thread until `stop()`; an error it raised is raised by `stop()`."""
+
+    def __init__(self, service: Any, name: str = "test-serve", ready_s: float = 15.0,
+                 stop_s: float = 10.0) -> None:
+        self.service = service
+        self.error: BaseException | None = None
+        self._stop_s = stop_s
+        self.thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self.thread.start()
+        assert self.service.ready.wait(ready_s), "the service did not become ready"
+
+    def _run(self) -> None:
+        try:
+            self.service.serve()
+        except BaseException as exc:  # surfaced by stop()
+            self.error = exc
+
+    def stop(self) -> None:
+        self.service.request_stop()
+        self.thread.join(self._stop_s)
+        assert not self.thread.is_alive(), "the service did not stop"
+        if self.error is not None:
+            raise self.error
+
+
+class ServiceThread(ServingThread):
     """A RobotService serving `url` in a thread, its Zenoh session listening on a free loopback port."""
 
     def __init__(self, url: str, zconf: zenoh.Config | None = None, *, log_path: str | None = None,
@@ -84,25 +110,8 @@ class ServiceThread:
             robot.connect()
             return robot
 
-        self.service = RobotService(open_robot, ServiceOptions(**options),
-                                    zenoh_session=lambda: zenoh.open(conf), log_path=log_path)
-        self.error: BaseException | None = None
-        self.thread = threading.Thread(target=self._run, name="test-serve", daemon=True)
-        self.thread.start()
-        assert self.service.ready.wait(15), "the service did not become ready"
-
-    def _run(self) -> None:
-        try:
-            self.service.serve()
-        except BaseException as exc:  # surfaced by stop()
-            self.error = exc
-
-    def stop(self) -> None:
-        self.service.request_stop()
-        self.thread.join(10)
-        assert not self.thread.is_alive(), "the service did not stop"
-        if self.error is not None:
-            raise self.error
+        super().__init__(RobotService(open_robot, ServiceOptions(**options),
+                                      zenoh_session=lambda: zenoh.open(conf), log_path=log_path))
 
 
 def client(ep: str, mode: str = "client", **extra: Any) -> zenoh.Session:

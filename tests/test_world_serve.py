@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import threading
 import time
 
 import pytest
@@ -18,7 +17,16 @@ require("foxglove")
 import zenoh  # noqa: E402
 from helpers_foxglove import collect  # noqa: E402
 from helpers_ros2 import TS, Topic, graph, ros_session  # noqa: E402
-from helpers_serve import Collector, ask, client, endpoint, free_port, loopback_conf, wait_until  # noqa: E402
+from helpers_serve import (  # noqa: E402
+    Collector,
+    ServingThread,
+    ask,
+    client,
+    endpoint,
+    free_port,
+    loopback_conf,
+    wait_until,
+)
 
 from patrolbot.telemetry.mapview import compose  # noqa: E402
 from patrolbot.telemetry.mcap_log import iter_log  # noqa: E402
@@ -31,7 +39,7 @@ GRID, CLOUD, TF = "nav_msgs/msg/OccupancyGrid", "sensor_msgs/msg/PointCloud2", "
 DIAG = "diagnostic_msgs/msg/DiagnosticArray"
 
 
-class MapService:
+class MapService(ServingThread):
     """RobotService on sim:// in the room map, with a Zenoh session, an MCAP log (JSON and ROS 2),
     the Foxglove live view and the ROS 2 node."""
 
@@ -56,27 +64,11 @@ class MapService:
             robot.connect()
             return robot
 
-        self.service = RobotService(open_robot, ServiceOptions(), zenoh_session=lambda: zenoh.open(conf),
-                                    log_path=str(self.log), extra_sinks=[self.fox],
-                                    extensions=[ros2_extension(opts),
-                                                ros2_log_extension(str(self.ros_log), opts)])
-        self.error: BaseException | None = None
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-        assert self.service.ready.wait(20), "the service did not become ready"
-
-    def _run(self) -> None:
-        try:
-            self.service.serve()
-        except BaseException as exc:
-            self.error = exc
-
-    def stop(self) -> None:
-        self.service.request_stop()
-        self.thread.join(15)
-        assert not self.thread.is_alive()
-        if self.error is not None:
-            raise self.error
+        super().__init__(RobotService(open_robot, ServiceOptions(), zenoh_session=lambda: zenoh.open(conf),
+                                      log_path=str(self.log), extra_sinks=[self.fox],
+                                      extensions=[ros2_extension(opts),
+                                                  ros2_log_extension(str(self.ros_log), opts)]),
+                         name="test-serve-map", ready_s=20.0, stop_s=15.0)
 
 
 @pytest.fixture()
