@@ -208,14 +208,17 @@ class TrackingLoop:
 
     `bus` (a TelemetryBus or None) gets the driver and control streams each cycle;
     `on_cycle(k, state, out)` is called after each command (tests and tools; may raise), and on
-    each state while the run waits for an obstacle to clear.
+    each state while the run waits for an obstacle to clear; `on_ready()` once, after the run's
+    info record is out and just before its first cycle (a fleet's common start).
     """
 
     def __init__(self, robot: Robot, law: Law, reference: Reference, config: LoopConfig | None = None,
                  bus: TelemetryBus | None = None, *,
                  on_cycle: Callable[[int, RobotState, ControlOutput], None] | None = None,
-                 controller_name: str | None = None, world: Any = None) -> None:
+                 controller_name: str | None = None, world: Any = None,
+                 on_ready: Callable[[], None] | None = None) -> None:
         self.robot = robot
+        self.on_ready = on_ready
         self.law = law
         self.reference_in = reference
         self.reference: Reference | None = None
@@ -264,6 +267,8 @@ class TrackingLoop:
         interrupted: str | None = None
         try:
             self._publish_info()
+            if self.on_ready is not None:
+                self.on_ready()
             self._loop()
         except _Abort as exc:
             kind, reason = exc.kind, str(exc)

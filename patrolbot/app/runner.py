@@ -43,6 +43,7 @@ def run_tracking(
     sinks: Callable[[str], list[Sink | None]] | None = None,
     on_cycle: Callable[[int, RobotState, ControlOutput], None] | None = None,
     on_connected: Callable[[Robot], None] | None = None,
+    on_ready: Callable[[Robot], None] | None = None,
     viz: Any = True,
 ) -> RunResult:
     """Run `plan` (see patrolbot.app.plan); returns the RunResult (`.as_dict()` = run --json).
@@ -50,7 +51,10 @@ def run_tracking(
     robot: None = open `plan.address` with `plan.options` here and close it at the end; or a
         `Robot` (connected here if needed, left open) to run on instead.
     sinks(robot_id) -> [sink, ...]: extra telemetry sinks (e.g. a ZenohSink), closed here.
-    on_cycle(k, state, out): called each cycle after the command; on_connected(robot) once.
+    on_cycle(k, state, out): called each cycle after the command; on_connected(robot) once, right
+        after the connection; on_ready(robot) once everything is set up (law, sinks, the run's
+        info record), just before the first cycle: a fleet's common start, so that no robot's
+        set-up falls in another's run.
     viz: True = the 3D scene records (telemetry.viz) go into the telemetry with the rest; False =
         none; a VizTracker = tell that one (already on the caller's bus) about this run.
     The plan was checked when it was built; opening the log or the robot may still raise
@@ -96,7 +100,8 @@ def run_tracking(
         if sink_list:
             bus = TelemetryBus(info.robot_id, sink_list)
         loop = TrackingLoop(rob, law, ref, cfg, bus, on_cycle=on_cycle, controller_name=plan.controller,
-                            world=_world_telemetry(bus, rob, params, plan))
+                            world=_world_telemetry(bus, rob, params, plan),
+                            on_ready=None if on_ready is None else (lambda: on_ready(rob)))
         tracker = _viz_tracker(bus, viz)
         if tracker is not None:
             tracker.begin_run(lambda: loop.reference, plan.controller, cfg.settle_s)
