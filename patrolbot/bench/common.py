@@ -91,6 +91,28 @@ def cpu_seconds(pid: int) -> float | None:
         return None
 
 
+def tree_cpu_seconds(pid: int) -> float | None:
+    """cpu_seconds of a process and of every live process under it (an emulator of several
+    processes); None when the process itself cannot be read."""
+    own = cpu_seconds(pid)
+    if own is None:
+        return None
+    total, todo, seen = own, [pid], {pid}
+    while todo:
+        p = todo.pop()
+        try:
+            with open(f"/proc/{p}/task/{p}/children", encoding="ascii") as f:
+                kids = [int(k) for k in f.read().split()]
+        except (OSError, ValueError):
+            continue
+        for k in kids:
+            if k not in seen:
+                seen.add(k)
+                todo.append(k)
+                total += cpu_seconds(k) or 0.0
+    return total
+
+
 def thread_cpu() -> dict[int, tuple[str, float]]:
     """CPU seconds of each live thread of this process, by native id, with its name: Python threads
     by their threading name, native ones (zenoh's runtime) by their kernel name. Linux
@@ -149,7 +171,7 @@ class Emulator:
         return self
 
     def cpu_s(self) -> float | None:
-        return cpu_seconds(self.proc.pid) if self.proc is not None else None
+        return tree_cpu_seconds(self.proc.pid) if self.proc is not None else None
 
     def __exit__(self, *exc: object) -> None:
         if self.proc is not None:
@@ -290,7 +312,20 @@ class CycleLog:
             "sip_to_command_max_ms": rnd(max(lat, default=None)),
             "sip_period_p99_dev_ms": rnd(percentile(sip_dev, 99)),
             "late": r.late if r is not None else None, "aborted": bool(r.aborted) if r is not None else None,
+            "missed_at": self.missed_at(ts, first),
         }
+
+    def missed_at(self, ts: float = TS, first: int = 0, most: int = 8) -> list[int]:
+        """The cycle indices (from `first` on) after which a SIP period passed without a command or
+        whose command left late: where in a run the deadlines were missed (at most `most`)."""
+        at: list[int] = []
+        rt, lat = self.robot_t, self.sip_to_command_ms()
+        for k in range(first, len(lat)):
+            if lat[k] > ts * 1000.0 or (k + 1 < len(rt) and int(round((rt[k + 1] - rt[k]) / ts)) > 1):
+                at.append(k)
+                if len(at) >= most:
+                    break
+        return at
 
 
 def long_circle(duration_s: float, settle_s: float = 1.0) -> Any:
@@ -310,11 +345,12 @@ def long_circle(duration_s: float, settle_s: float = 1.0) -> Any:
 
 def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: float = 1.0,
               session: Any = None, mcap_path: str | None = None, controller: str = "smc",
-              stale_s: float = 0.3, on_connected: Any = None, params: Any = None,
+              stale_s: float = 0.3, on_connected: Any = None, on_ready: Any = None, params: Any = None,
               before_connect: Any = None, extra_sinks: Any = None, after_cycle: Any = None) -> CycleLog:
     """One tracking run on `url` recording per-cycle times; telemetry on when session/mcap_path given.
 
-    on_connected(robot) runs after all set-up, just before the loop (fleet: a start barrier);
+    on_connected(robot) runs right after the connection; on_ready(robot) after all set-up (the law,
+    the sinks, the run's info record), just before the first cycle (fleet: a start barrier);
     before_connect() just before the handshake. params: RobotParams given to the driver and the law
     (None: chosen from the robot's subclass, as `patrolbot run` does). extra_sinks(robot_id) adds
     sinks (placed before the Zenoh sink, so they close before it). after_cycle(k) runs after cycle
@@ -362,7 +398,8 @@ def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: flo
     try:
         plan = plan_run(None, reference, controller=controller, settle_s=settle_s, realtime=not lockstep,
                         log_path=mcap_path, stale_s=stale_s, robot_params=params)
-        log.result = run_tracking(plan, robot=rob, sinks=sinks, on_cycle=on_cycle, on_connected=on_connected)
+        log.result = run_tracking(plan, robot=rob, sinks=sinks, on_cycle=on_cycle, on_connected=on_connected,
+                                  on_ready=on_ready)
     finally:
         t1 = time.perf_counter()
         rob.close()

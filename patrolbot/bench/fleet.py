@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+from collections import Counter
 from typing import Any
 
 from .common import Emulator, Hub, long_circle, md_table, timed_run
@@ -59,7 +60,7 @@ def _drive(urls: list[str], dur: float, session: Any, start: Any, setup: Any) ->
     def drive(i: int) -> None:
         try:
             logs[i] = timed_run(urls[i], ref, session=session, params=params,
-                                before_connect=lambda: setup.acquire(timeout=START_S), on_connected=ready)
+                                before_connect=lambda: setup.acquire(timeout=START_S), on_ready=ready)
         except Exception as exc:  # one robot failing to connect is a result, not a crash
             setup.release()  # (an extra permit after a failure only speeds up the others)
             start.abort()
@@ -72,7 +73,8 @@ def _drive(urls: list[str], dur: float, session: Any, start: Any, setup: Any) ->
         t.join(dur + START_S + 30.0)
     cpu1 = time.process_time()
     done = [lg for lg in logs if lg is not None and lg.result is not None]
-    return {"timings": [lg.timing(first=WARMUP_CYCLES) for lg in done],
+    aborts = [f"{lg.result.reason} (cycle {len(lg.cmd_t)})" for lg in done if lg.result.aborted]
+    return {"timings": [lg.timing(first=WARMUP_CYCLES) for lg in done], "aborts": aborts,
             "missed_with_startup": [lg.missed() for lg in done], "lost": n - len(done), "errors": errors,
             "cpu_s": cpu1 - (cpu0[0] if cpu0 else cpu1)}
 
@@ -86,7 +88,7 @@ def _worker(urls: list[str], dur: float, endpoint: str, start: Any, setup: Any, 
     try:
         res = _drive(urls, dur, session, start, setup)
     except BaseException as exc:  # noqa: BLE001 - reported as the share's result
-        res = {"timings": [], "missed_with_startup": [], "lost": len(urls), "cpu_s": 0.0,
+        res = {"timings": [], "missed_with_startup": [], "lost": len(urls), "cpu_s": 0.0, "aborts": [],
                "errors": [f"worker: {type(exc).__name__}: {exc}"]}
     finally:
         session.close()
@@ -144,6 +146,10 @@ def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1,
         "controller_cpu_share": round(sum(sh["cpu_s"] for sh in shares) / wall, 3),
         "emulator_cpu_share": None if ecpu0 is None or ecpu1 is None else round((ecpu1 - ecpu0) / wall, 3),
         "hub_received": received, "errors": errors[:3],
+        # where the misses fell (cycle index counted from each robot's start: all start together)
+        "missed_at_cycles": sorted(k for t in timings for k in t["missed_at"]),
+        # runs that ended early, by reason (each counts as a missed cycle)
+        "aborted": dict(Counter(a for sh in shares for a in sh.get("aborts", ())).most_common(5)),
     }
 
 
