@@ -26,7 +26,8 @@ MAX_ROBOTS = 128  # one thread each; high enough that the fleet benchmark finds 
 
 
 def robot_identity(params: RobotParams, index: int, robots: int) -> tuple[str, RobotParams]:
-    """Robot *index* (1-based) is `emu000i` with serial `EMU000i` (docs/architecture.md)."""
+    """Robot *index* (1-based) of a fleet of `robots` is `emu000i` with serial `EMU000i`
+    (docs/architecture.md); a robot alone keeps its model's serial."""
     serial = params.identity.serial if robots == 1 else f"EMU{index:04d}"
     p = dataclasses.replace(params, identity=dataclasses.replace(params.identity, serial=serial))
     return serial.lower(), p
@@ -52,15 +53,24 @@ class EmulatorServer:
         stale_s: float = 60.0,
         lockstep_spin_s: float = 0.0,
         world_map: WorldMap | None = None,
+        first_robot: int = 1,
+        fleet_size: int | None = None,
     ) -> None:
         """`world_map`: the map every robot lives in (default: the one the scenario's world.map names;
-        none: no map), indexed once here and shared by the fleet."""
+        none: no map), indexed once here and shared by the fleet. `first_robot`, `fleet_size`: this
+        server runs robots first_robot .. first_robot + robots - 1 of a fleet of fleet_size (one
+        process of `patrolbot sim --processes`): their ids, serials and seeds are those robots'."""
         if not 1 <= robots <= MAX_ROBOTS:
             raise UsageError(f"--robots must be 1..{MAX_ROBOTS}, got {robots}")
         if not speed > 0:
             raise UsageError(f"--speed must be > 0, got {speed}")
         if not 0 <= port <= 65535 or (port and port + robots - 1 > 65535):
             raise UsageError(f"--port {port}: out of range for {robots} robot(s)")
+        self.first_robot = first_robot
+        self.fleet_size = fleet_size if fleet_size is not None else first_robot - 1 + robots
+        if first_robot < 1 or self.fleet_size < first_robot - 1 + robots:
+            raise UsageError(f"robots {first_robot}..{first_robot + robots - 1} of a fleet of "
+                             f"{self.fleet_size}")
         models = [params] if isinstance(params, RobotParams) else list(params)
         if len(models) not in (1, robots):
             raise UsageError(f"--model: {len(models)} models for {robots} robots (give one model, or one "
@@ -96,9 +106,10 @@ class EmulatorServer:
         now = time.monotonic()
         try:
             for i in range(1, self.robots + 1):
-                rid, p = robot_identity(self.models[i - 1], i, self.robots)
+                index = self.first_robot + i - 1  # in the whole fleet
+                rid, p = robot_identity(self.models[i - 1], index, self.fleet_size)
                 emu = RobotEmulator(
-                    p, self.scenario, robot_id=rid, seed=self.seed + i - 1, speed=self.speed,
+                    p, self.scenario, robot_id=rid, seed=self.seed + index - 1, speed=self.speed,
                     allow_lockstep=self.allow_lockstep, serial_line=self.pty, real_now=now,
                     world=self.world,
                 )

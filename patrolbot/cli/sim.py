@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import os
 import signal
 import sys
 import threading
@@ -94,6 +95,10 @@ def register(subparsers) -> None:
     p.add_argument("--start", metavar="X_M,Y_M,DEG", default=None, help=START_HELP)
     p.add_argument("--seed", type=int, default=0, help="random seed (robot i uses SEED+i-1)")
     p.add_argument("--json", action="store_true", help="ready lines as JSON objects")
+    p.add_argument("--processes", metavar="N|auto", default=None,
+                   help="run the robots in N processes, consecutive robots in each (default auto: one "
+                        f"per {ROBOTS_PER_PROCESS} robots, at most one per core): a large fleet, above all "
+                        "in a map, needs more than one core")
     from ._zenoh import add_zenoh_arguments
 
     # Ground truth on patrolbot/<robot>/sim/truth: off unless a Zenoh flag (or $ZENOH_CONFIG) asks
@@ -162,34 +167,78 @@ def ready_line(ep: dict, as_json: bool, scenario: str = "nominal", ros2: str | N
     return f"{ep['robot']} ready on {kind} {ep[kind]} (scenario {scenario}" + (f"; {ros2})" if ros2 else ")")
 
 
-def run(args: argparse.Namespace) -> int:
-    from sim_server.listeners import LOCKSTEP_SPIN_S
-    from sim_server.server import EmulatorServer
+ROBOTS_PER_PROCESS = 24  # --processes auto: one emulator process per this many robots, up to the cores
 
-    if not args.speed > 0 or args.speed != args.speed or args.speed == float("inf"):
-        raise UsageError(f"--speed must be a positive number, got {args.speed}")
+
+def process_count(spec: str | None, robots: int, single_port: bool = False) -> int:
+    """How many processes `patrolbot sim --processes SPEC` runs `robots` robots in: a number
+    (1..robots), or auto (None): one per ROBOTS_PER_PROCESS robots, at most one per core, and one
+    when `single_port` (a live view or a ROS 2 graph serves the whole emulator from one process)."""
+    import math
+
+    if spec is None or str(spec).strip().lower() == "auto":
+        if single_port:
+            return 1
+        return max(1, min(os.cpu_count() or 1, math.ceil(robots / ROBOTS_PER_PROCESS)))
+    try:
+        n = int(str(spec).strip())
+    except ValueError:
+        raise UsageError(f"--processes {spec!r}: expected a number of processes or auto") from None
+    if not 1 <= n <= robots:
+        raise UsageError(f"--processes {n}: must be 1..{robots} (one robot per process at most)")
+    if n > 1 and single_port:
+        raise UsageError(f"--processes {n}: --foxglove and --ros2 serve the whole emulator from one "
+                         f"process; give --processes 1 with them")
+    return n
+
+
+def _inputs(args: argparse.Namespace):
+    """The models, the scenario (its start pose applied) and the map the arguments name: ConfigError
+    (78) naming the file for a bad scenario, robot file or map."""
     from sim_server.faults import fault_overrides
-
-    sc_over, robot_over = split_overrides(args.overrides)
-    sc_over = fault_overrides(args.fault) + sc_over  # an explicit --set wins
-    models, scenario = models_and_scenario(args.model, args.robot_config, args.scenario, sc_over, robot_over)
     from sim_server.scenario import with_start
 
     from ..world import load_map
     from ._common import parse_start
 
+    sc_over, robot_over = split_overrides(args.overrides)
+    sc_over = fault_overrides(args.fault) + sc_over  # an explicit --set wins
+    models, scenario = models_and_scenario(args.model, args.robot_config, args.scenario, sc_over, robot_over)
     scenario = with_start(scenario, parse_start(args.start))
     world_map = None if args.map is None else load_map(args.map)  # a malformed map: 78, file:line
+    return models, scenario, world_map
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.speed > 0 or args.speed != args.speed or args.speed == float("inf"):
+        raise UsageError(f"--speed must be a positive number, got {args.speed}")
+    models, scenario, world_map = _inputs(args)
     robots = args.robots if args.robots is not None else len(models)
-    server = EmulatorServer(
-        models, scenario, host=args.host, port=args.port, robots=robots, pty=args.pty,
-        speed=args.speed, allow_lockstep=args.lockstep, seed=args.seed, world_map=world_map,
-    )
+    single_port = getattr(args, "foxglove", None) is not None or bool(getattr(args, "ros2", False))
+    procs = process_count(getattr(args, "processes", None), max(1, robots), single_port)
     # A shell starts background jobs with SIGINT ignored; a service should still stop on it.
     try:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     except ValueError:  # not the main thread (tests calling main() from a thread)
         pass
+    if procs > 1:
+        return _run_processes(args, models, robots, procs, scenario.name)
+    return _serve(args, models, scenario, world_map, robots)
+
+
+def _serve(args: argparse.Namespace, models, scenario, world_map, robots: int, *, first: int = 1,
+           fleet: int | None = None, port: int | None = None, on_ready=None, stop=None) -> int:
+    """Run robots first .. first + robots - 1 of a fleet of `fleet` here until SIGINT/SIGTERM (or
+    `stop` is set); print their ready lines, or hand their endpoints to `on_ready` (a process of
+    --processes)."""
+    from sim_server.listeners import LOCKSTEP_SPIN_S
+    from sim_server.server import EmulatorServer
+
+    server = EmulatorServer(
+        models, scenario, host=args.host, port=args.port if port is None else port, robots=robots,
+        pty=args.pty, speed=args.speed, allow_lockstep=args.lockstep, seed=args.seed, world_map=world_map,
+        first_robot=first, fleet_size=fleet,
+    )
     from . import _ros2
 
     ros2 = _ros2.sim_options(args)  # before binding: bad ROS 2 flags fail fast (2/69/78)
@@ -223,12 +272,16 @@ def run(args: argparse.Namespace) -> int:
             nodes = None if ros2 is None else (
                 lambda rid: [_ros2.sim_node(ros2, truth, rid, server.robots, in_map=in_map)])
             publisher = TruthPublisher(server, truth, [fox], robot_sinks=nodes).start()
-        for ep in server.endpoints:
-            node = None if ros2 is None else _ros2.describe(
-                _ros2.sim_namespace(ros2, ep["robot"], server.robots), ep["robot"], f"{ros2.node_name}_sim")
-            print(ready_line(ep, args.json, scenario.name, node), flush=True)
+        if on_ready is not None:
+            on_ready(server.endpoints)
+        else:
+            for ep in server.endpoints:
+                node = None if ros2 is None else _ros2.describe(
+                    _ros2.sim_namespace(ros2, ep["robot"], server.robots), ep["robot"],
+                    f"{ros2.node_name}_sim")
+                print(ready_line(ep, args.json, scenario.name, node), flush=True)
         # The dispatcher turns SIGTERM into Terminated (a KeyboardInterrupt) in this thread.
-        forever = threading.Event()
+        forever = stop if stop is not None else threading.Event()
         while not forever.wait(1.0):
             if not server.running:
                 print("patrolbot sim: error: the emulator threads stopped", file=sys.stderr)
@@ -244,6 +297,93 @@ def run(args: argparse.Namespace) -> int:
         if fox is not None:
             fox.close()
     return 0
+
+
+# ---- several processes -----------------------------------------------------------------------
+# The robots of one emulator process share its interpreter lock: a large fleet in a map (each SIP
+# casting 16 sonar rays) saturates one core and delays every robot's next SIP, which a fleet of
+# real robots, each with its own microcontroller, never does. --processes splits the fleet into
+# slices of consecutive robots, one process each (robot ids, serials, seeds and ports as in one).
+
+def _slices(robots: int, procs: int) -> list[tuple[int, int]]:
+    """(first robot, count) of each process: consecutive, sizes differing by at most one."""
+    out, first = [], 1
+    for k in range(procs):
+        n = robots // procs + (1 if k < robots % procs else 0)
+        out.append((first, n))
+        first += n
+    return out
+
+
+def _run_processes(args: argparse.Namespace, models, robots: int, procs: int, scenario_name: str) -> int:
+    import multiprocessing as mp
+    from multiprocessing.connection import wait
+
+    from ..errors import PatrolbotError
+
+    ctx = mp.get_context("spawn")
+    shards = []  # (process, our end of its pipe): it sends its endpoints; closing ours stops it
+    try:
+        for first, n in _slices(robots, procs):
+            port = 0 if not args.port else args.port + first - 1
+            ours, theirs = ctx.Pipe()
+            pr = ctx.Process(target=_shard, args=(args, first, n, robots, port, theirs),
+                             name=f"patrolbot-sim-{first}", daemon=True)
+            pr.start()
+            theirs.close()
+            shards.append((pr, ours))
+        endpoints: list[dict] = []
+        for pr, conn in shards:
+            try:
+                kind, payload = conn.recv()
+            except EOFError:
+                raise PatrolbotError(f"the emulator process of robots from {pr.name[14:]} ended while "
+                                     f"starting (exit {pr.exitcode})") from None
+            if kind == "error":
+                raise payload
+            endpoints += payload
+        for ep in sorted(endpoints, key=lambda ep: ep["robot"]):
+            print(ready_line(ep, args.json, scenario_name), flush=True)
+        while True:  # until SIGINT/SIGTERM, or a process ends (its pipe reads EOF)
+            for ended in wait([conn for _, conn in shards], timeout=1.0):
+                pr = next(p for p, c in shards if c is ended)
+                pr.join(2.0)
+                print(f"patrolbot sim: error: the emulator process of robots from {pr.name[14:]} "
+                      f"stopped (exit {pr.exitcode})", file=sys.stderr)
+                return 1
+    except KeyboardInterrupt:
+        return 0  # SIGINT/SIGTERM: a requested, clean stop
+    finally:
+        for _, conn in shards:
+            conn.close()  # each process reads EOF and stops its robots
+        for pr, _ in shards:
+            pr.join(10.0)
+        for pr, _ in shards:
+            if pr.is_alive():
+                pr.kill()
+                pr.join(2.0)
+
+
+def _shard(args: argparse.Namespace, first: int, n: int, robots: int, port: int, conn) -> None:
+    """One process of --processes: robots first .. first + n - 1 until the parent closes its end of
+    `conn` (or ends: the same end of file)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops it (a terminal's Ctrl-C reaches all)
+    from ..errors import PatrolbotError
+
+    class _Stop:
+        def wait(self, timeout: float) -> bool:
+            return conn.poll(timeout)  # the parent's end closed: end of file, readable
+
+    try:
+        models, scenario, world_map = _inputs(args)
+        per_robot = models * robots if len(models) == 1 else models
+        _serve(args, per_robot[first - 1:first - 1 + n], scenario, world_map, n, first=first, fleet=robots,
+               port=port, on_ready=lambda eps: conn.send(("ready", eps)), stop=_Stop())
+    except PatrolbotError as exc:  # raised again in the parent: its one line and exit code
+        conn.send(("error", exc))
+    except Exception as exc:  # noqa: BLE001 - reported by the parent as one line
+        conn.send(("error", PatrolbotError(f"the emulator process of robots from {first}: "
+                                           f"{type(exc).__name__}: {exc}")))
 
 
 def _truth_session(args: argparse.Namespace, ros2: bool = False):
