@@ -231,10 +231,11 @@ class RobotEmulator:
         return s.last_packet_at + s.watchdog_s
 
     def _next_virtual_event(self) -> float | None:
-        times = [t for t in (self._watchdog_deadline(),) if t is not None]
-        if self._next_sip is not None and not self.clock.lockstep:
-            times.append(self._next_sip)
-        return min(times) if times else None
+        wd = self._watchdog_deadline()
+        sip = self._next_sip
+        if sip is None or self.clock.lockstep:
+            return wd
+        return sip if wd is None or sip < wd else wd
 
     def _run_until(self, real_now: float) -> float:
         """Advance the robot to virtual now, emitting each SIP and watchdog event at its time."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Literal
 
@@ -49,7 +50,7 @@ class Profile:
         a = abs(self.amplitude)
         return self.value - a, self.value + a
 
-    @property
+    @cached_property  # the profile never changes (frozen), the plant asks at every step batch
     def varies(self) -> bool:
         lo, hi = self.extremes()
         return lo != hi
@@ -67,7 +68,7 @@ class Uncertainty:
     delta_beta: Profile = field(default_factory=Profile)  # added to beta = L/(R I)
     allow_out_of_bounds: bool = False
 
-    @property
+    @cached_property  # as Profile.varies
     def varies(self) -> bool:
         return any(p.varies for p in (self.delta_mass_kg, self.delta_inertia_kgm2,
                                       self.delta_alpha, self.delta_beta))
