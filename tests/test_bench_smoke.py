@@ -245,3 +245,33 @@ def test_the_foxglove_benchmark_keeps_the_sdks_errors_about_its_own_clients_off_
     assert sdk_errors() == []
     subscribe_to_a_gone_channel()  # outside the benchmark the SDK's error is left as it is
     assert any("unknown channel" in m for m in sdk_errors()), sdk_errors()
+
+
+def test_fleet_controllers_go_over_more_processes_than_cores_for_a_large_fleet():
+    from patrolbot.bench.fleet import ROBOTS_PER_PROCESS, default_workers
+
+    assert default_workers(30, 2) == 2  # one per core
+    assert default_workers(64, 2) == 3  # at most ROBOTS_PER_PROCESS robots a process
+    assert default_workers(64, 2) * ROBOTS_PER_PROCESS >= 64
+    assert default_workers(3, 8) == 8 and default_workers(128, 8) == 8
+    assert default_workers(64, 2, quick=True) == 1
+
+
+def test_an_emulator_of_several_processes_counts_their_cpu():
+    import subprocess
+    import sys
+    import time
+
+    from patrolbot.bench.common import cpu_seconds, tree_cpu_seconds
+
+    busy = "import time\nt = time.process_time()\nwhile time.process_time() - t < 1.5: pass\ntime.sleep(5)"
+    parent = subprocess.Popen([sys.executable, "-c",
+                               f"import subprocess, sys; subprocess.run([sys.executable, '-c', {busy!r}])"])
+    try:
+        time.sleep(2.5)  # the child has burnt its 1.5 s, the parent almost nothing
+        own, tree = cpu_seconds(parent.pid), tree_cpu_seconds(parent.pid)
+        assert own is not None and tree is not None
+        assert tree - own >= 1.0, (own, tree)
+    finally:
+        parent.kill()
+        parent.wait()

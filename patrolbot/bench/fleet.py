@@ -1,13 +1,15 @@
 """`fleet`: N emulated robots and N controllers, all publishing to one Zenoh network, real time.
 
-One `patrolbot sim --robots N` process; N controllers (one thread each, with its own driver I/O
-thread) spread over W controller processes (`--workers`, default the number of cores; `--quick`
-and W = 1: this process), each process sharing one Zenoh session connected to a hub process that
-subscribes to `patrolbot/**`. A robot misses a deadline when a SIP period passes without its command (lost or
-stale SIP, or a command later than 100 ms after its SIP). All N controllers start tracking in
-the same instant (a barrier), so their start-up work (Zenoh declarations, anchoring, the info
-record) piles into the first cycles: `missed` counts from the 11th cycle on, `missed_with_startup`
-from the first.
+One `patrolbot sim --robots N` emulator (its robots over processes as `--processes auto` puts
+them); N controllers (one thread each, with its own driver I/O thread) spread over W controller
+processes (`--workers`; default one per core, or one per ROBOTS_PER_PROCESS robots when that is
+more; `--quick`: W = 1, this process), each process sharing one Zenoh session connected to a hub
+process that subscribes to `patrolbot/**`. A robot misses a deadline when a SIP period passes
+without its command (lost or stale SIP, or a command later than 100 ms after its SIP); a run that
+ends early (its reason in `aborted`) counts one more. All N controllers start tracking in the same
+instant (a barrier, once each has set up), so what their first cycles do at once (Zenoh
+declarations, anchoring) piles up there: `missed` counts from the 11th cycle on,
+`missed_with_startup` from the first.
 
 With `--map` every robot lives in that map (`patrolbot sim --map`): its sonar in every SIP, the
 contact guard in its plant. `--map building` is the generated building of `bench world` (500 walls,
@@ -17,6 +19,7 @@ there (the robots do not see or touch each other).
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 import time
@@ -33,6 +36,7 @@ QUICK_S = 2.0
 WARMUP_CYCLES = 10  # the first second: every controller starting in the same 100 ms
 SETUP_AT_ONCE = 2
 START_S = 60.0  # all robots connected within this
+ROBOTS_PER_PROCESS = 24  # controllers per process at most by default (as `patrolbot sim --processes auto`)
 
 
 def _drive(urls: list[str], dur: float, session: Any, start: Any, setup: Any) -> dict[str, Any]:
@@ -149,8 +153,20 @@ def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1,
         # where the misses fell (cycle index counted from each robot's start: all start together)
         "missed_at_cycles": sorted(k for t in timings for k in t["missed_at"]),
         # runs that ended early, by reason (each counts as a missed cycle)
-        "aborted": dict(Counter(a for sh in shares for a in sh.get("aborts", ())).most_common(5)),
+        "ended_early": sum(len(sh.get("aborts", ())) for sh in shares),
+        "aborted": dict(Counter(a.partition(":")[0] for sh in shares for a in sh.get("aborts", ()))),
+        "aborted_examples": [a for sh in shares for a in sh.get("aborts", ())][:3],
     }
+
+
+def default_workers(n: int, cores: int, quick: bool = False) -> int:
+    """Controller processes for N robots: one per core, and more when a process would carry more
+    than ROBOTS_PER_PROCESS (its threads then spend their time handing the interpreter lock round:
+    64 robots took 0.91 cores of controllers in 2 processes and 0.66 in 3, docs/benchmarks.md);
+    --quick: this process."""
+    if quick:
+        return 1
+    return max(cores, math.ceil(n / ROBOTS_PER_PROCESS))
 
 
 def run(quick: bool = False, duration: float | None = None, sizes: list[int] | None = None,
@@ -167,7 +183,7 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
         res["map"] = "building"
         return res
     dur = duration or (QUICK_S if quick else DEFAULT_S)
-    procs = workers or (1 if quick else max(1, os.cpu_count() or 1))
+    cores = max(1, os.cpu_count() or 1)
     plan = list(sizes or (QUICK_SIZES if quick else SIZES))
     rows: list[dict[str, Any]] = []
     best = 0
@@ -176,7 +192,7 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
         session = hub.session()
         try:
             for n in plan:
-                row = _step(n, dur, hub, session, procs, world_map)
+                row = _step(n, dur, hub, session, workers or default_workers(n, cores, quick), world_map)
                 rows.append(row)
                 if row["missed"] == 0 and failures == 0:
                     best = n
@@ -187,14 +203,15 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
         finally:
             session.close()
     return {"max_robots_no_miss": best, "duration_s": dur, "cores": os.cpu_count(), "per_n": rows,
-            "sizes_tried": plan, "quick": quick, "workers": procs, "map": world_map}
+            "sizes_tried": plan, "quick": quick, "workers": workers or "auto", "map": world_map}
 
 
 def table(res: dict[str, Any]) -> str:
-    hdr = ["N", "missed", "missed incl. first 1 s", "robots missing", "late (all)",
+    hdr = ["N", "missed", "missed incl. first 1 s", "robots missing", "runs ended early", "late (all)",
            "period p99 dev ms (worst)", "SIP->cmd p99 ms (worst)", "controller CPU (cores)",
            "emulator CPU (cores)", "hub samples"]
-    rows = [[r["robots"], r["missed"], r["missed_with_startup"], r["robots_missing"], r["late"],
+    rows = [[r["robots"], r["missed"], r["missed_with_startup"], r["robots_missing"],
+             r.get("ended_early"), r["late"],
              r["period_p99_dev_ms_worst"], r["sip_to_command_p99_ms_worst"], r["controller_cpu_share"],
              r["emulator_cpu_share"],
              r["hub_received"]] for r in res["per_n"]]
@@ -209,4 +226,10 @@ def table(res: dict[str, Any]) -> str:
                 f"{DEFAULT_S:g} s each; target >= {TARGET})")
     return (head + f"\n\nmax_robots_no_miss = {res['max_robots_no_miss']} "
             f"({res['duration_s']:g} s real time per N, {res['cores']} cores, controllers in "
-            f"{res.get('workers', 1)} process(es); target >= {TARGET})")
+            f"{_workers_text(res)} process(es); target >= {TARGET})")
+
+
+def _workers_text(res: dict[str, Any]) -> str:
+    """How many controller processes the rows used (one number, or a list by N)."""
+    used = sorted({r.get("workers", 1) for r in res["per_n"]})
+    return str(used[0]) if len(used) == 1 else "/".join(str(w) for w in used)

@@ -47,8 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--sizes", metavar="N,N,...",
                    help="fleet sizes to try (default 1,5,10,20,30,40,50,64,80,96,128)")
     p.add_argument("--workers", type=int, metavar="K",
-                   help="fleet: controller processes the robots are spread over; tracking: runs in "
-                        "parallel (default: the number of cores)")
+                   help="fleet: controller processes the robots are spread over (default: one per "
+                        "core, or one per 24 robots when that is more); tracking: runs in parallel "
+                        "(default: the number of cores)")
     p.add_argument("--repeats", type=int, metavar="K",
                    help="lockstep: runs per condition (median; default 3)")
     p.add_argument("--map", metavar="NAME|FILE|building",
