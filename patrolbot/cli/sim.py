@@ -21,6 +21,7 @@ SIM_EPILOG = """examples:
   patrolbot sim --model p3dx-sh,p3at-sh,patrolbot-sh   # three robots, one of each model
   patrolbot sim --map office                      # in the bundled office floor: sonar, walls, bumpers
   patrolbot sim --map my.map --start 2.5,1,90     # an ARIA .map file, starting at (2.5, 1) m facing +y
+  patrolbot sim --robots 64 --processes 2         # a large fleet over two processes (default auto)
   patrolbot sim --lockstep --fault loss=10        # clients may step the clock; 10 % of packets lost
   patrolbot sim --zenoh-config default            # ... and publish each robot's ground truth
 
