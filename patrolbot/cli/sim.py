@@ -215,6 +215,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--speed must be a positive number, got {args.speed}")
     models, scenario, world_map = _inputs(args)
     robots = args.robots if args.robots is not None else len(models)
+    from sim_server.server import MAX_ROBOTS
+
+    if not 1 <= robots <= MAX_ROBOTS:  # the whole fleet's, before it is split over processes
+        raise UsageError(f"--robots must be 1..{MAX_ROBOTS}, got {robots}")
     single_port = getattr(args, "foxglove", None) is not None or bool(getattr(args, "ros2", False))
     procs = process_count(getattr(args, "processes", None), max(1, robots), single_port)
     # A shell starts background jobs with SIGINT ignored; a service should still stop on it.
