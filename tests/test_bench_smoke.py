@@ -157,6 +157,7 @@ def test_fleet_over_two_controller_processes(capsys):
     assert r["workers"] == 2 and row["workers"] == 2 and row["robots"] == 3 and not row["errors"]
     assert row["cycles"] >= 30 and row["hub_received"] > row["cycles"] * 5  # both processes published
     assert row["controller_cpu_share"] > 0  # the workers' CPU, not this idle parent's
+    assert row["hub_cpu_share"] is not None and row["hub_cpu_share"] > 0  # the hub read every sample
     assert 0 <= row["missed"] <= row["missed_with_startup"]
 
 

@@ -218,6 +218,10 @@ class Hub:
         ans = self._ask("count")
         return int(ans) if ans and ans.isdigit() else None
 
+    def cpu_s(self) -> float | None:
+        """CPU seconds the hub process has used (it stands for a dashboard reading everything)."""
+        return cpu_seconds(self.proc.pid) if self.proc is not None else None
+
     def session(self) -> Any:
         """A Zenoh session in this process connected to the hub (loopback only, no scouting)."""
         from patrolbot.telemetry.zenoh_config import zenoh_config

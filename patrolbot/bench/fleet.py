@@ -105,9 +105,9 @@ def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1,
     with Emulator(robots=n, world_map=world_map) as emu:
         before = hub.count() or 0
         if workers == 1:
-            t_go: list[tuple[float, float | None]] = []  # (monotonic, emulator CPU)
-            start = threading.Barrier(n, timeout=START_S,
-                                      action=lambda: t_go.append((time.monotonic(), emu.cpu_s())))
+            t_go: list[tuple[float, float | None, float | None]] = []  # (monotonic, emulator, hub CPU)
+            start = threading.Barrier(
+                n, timeout=START_S, action=lambda: t_go.append((time.monotonic(), emu.cpu_s(), hub.cpu_s())))
             shares = [_drive(emu.urls, dur, session, start, threading.Semaphore(SETUP_AT_ONCE))]
         else:
             import multiprocessing as mp
@@ -125,14 +125,14 @@ def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1,
             t_go = []
             try:
                 start.wait()
-                t_go.append((time.monotonic(), emu.cpu_s()))
+                t_go.append((time.monotonic(), emu.cpu_s(), hub.cpu_s()))
             except threading.BrokenBarrierError:
                 pass
             shares = [out.get(timeout=dur + 2 * START_S + 60.0) for _ in procs]
             for pr in procs:
                 pr.join(10.0)
-        t1, ecpu1 = time.monotonic(), emu.cpu_s()
-        t0, ecpu0 = t_go[0] if t_go else (t1, ecpu1)
+        t1, ecpu1, hcpu1 = time.monotonic(), emu.cpu_s(), hub.cpu_s()
+        t0, ecpu0, hcpu0 = t_go[0] if t_go else (t1, ecpu1, hcpu1)
         wall = max(1e-6, t1 - t0)  # the tracking part: from the common start to the last robot's end
     time.sleep(0.3)  # the hub's last samples
     received = (hub.count() or 0) - before
@@ -149,6 +149,7 @@ def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1,
         "cycles": sum(t["cycles"] for t in timings),
         "controller_cpu_share": round(sum(sh["cpu_s"] for sh in shares) / wall, 3),
         "emulator_cpu_share": None if ecpu0 is None or ecpu1 is None else round((ecpu1 - ecpu0) / wall, 3),
+        "hub_cpu_share": None if hcpu0 is None or hcpu1 is None else round((hcpu1 - hcpu0) / wall, 3),
         "hub_received": received, "errors": errors[:3],
         # where the misses fell (cycle index counted from each robot's start: all start together)
         "missed_at_cycles": sorted(k for t in timings for k in t["missed_at"]),
@@ -209,11 +210,11 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
 def table(res: dict[str, Any]) -> str:
     hdr = ["N", "missed", "missed incl. first 1 s", "robots missing", "runs ended early", "late (all)",
            "period p99 dev ms (worst)", "SIP->cmd p99 ms (worst)", "controller CPU (cores)",
-           "emulator CPU (cores)", "hub samples"]
+           "emulator CPU (cores)", "hub CPU (cores)", "hub samples"]
     rows = [[r["robots"], r["missed"], r["missed_with_startup"], r["robots_missing"],
              r.get("ended_early"), r["late"],
              r["period_p99_dev_ms_worst"], r["sip_to_command_p99_ms_worst"], r["controller_cpu_share"],
-             r["emulator_cpu_share"],
+             r["emulator_cpu_share"], r.get("hub_cpu_share"),
              r["hub_received"]] for r in res["per_n"]]
     head = md_table(hdr, rows, "{:.3f}")
     if res.get("map"):
