@@ -70,3 +70,26 @@ def listening(pid: int) -> list[tuple[str, int]]:
                 addr = socket.inet_ntop(fam, b"".join(raw[i:i + 4][::-1] for i in range(0, 16, 4)))
             out.append((addr, int(hexport, 16)))
     return out
+
+
+def ready_lines(proc: subprocess.Popen, n: int, timeout: float = 15.0) -> list[dict]:
+    """The first n stdout lines of a `patrolbot sim --json` as JSON, read by a helper thread so the
+    wait stays bounded (the process is killed and its stderr shown when they do not come)."""
+    import json
+    import queue
+    import threading
+    import time
+
+    q: queue.Queue[str] = queue.Queue()
+    threading.Thread(target=lambda: [q.put(line) for line in proc.stdout], daemon=True).start()  # type: ignore[union-attr]
+    lines: list[dict] = []
+    deadline = time.monotonic() + timeout
+    while len(lines) < n:
+        try:
+            line = q.get(timeout=max(0.01, deadline - time.monotonic()))
+        except queue.Empty:
+            proc.kill()
+            err = proc.stderr.read() if proc.stderr is not None else ""
+            raise AssertionError(f"no ready line within {timeout} s; stderr: {err}") from None
+        lines.append(json.loads(line))
+    return lines

@@ -3,18 +3,16 @@ and the `patrolbot sim` CLI as a subprocess."""
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import queue
 import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
+from helpers_cli import ready_lines
 from helpers_emu import free_port
 from minimal_client import MinimalClient, odometry_mm, speed_mm_s
 
@@ -209,28 +207,12 @@ def _spawn(*args: str) -> subprocess.Popen:
     )
 
 
-def _ready_lines(proc: subprocess.Popen, n: int, timeout: float = 15.0) -> list[dict]:
-    """The first n stdout lines as JSON, read by a helper thread so the wait stays bounded."""
-    q: queue.Queue[str] = queue.Queue()
-    threading.Thread(target=lambda: [q.put(line) for line in proc.stdout], daemon=True).start()
-    lines: list[dict] = []
-    deadline = time.monotonic() + timeout
-    while len(lines) < n:
-        try:
-            line = q.get(timeout=max(0.01, deadline - time.monotonic()))
-        except queue.Empty:
-            proc.kill()
-            raise AssertionError(f"no ready line within {timeout} s; stderr: {proc.stderr.read()}") from None
-        lines.append(json.loads(line))
-    return lines
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_cli_json_ready_lines_and_clean_exit(sig):
     proc = _spawn("--json", "--port", "0", "--robots", "2", "--set", "robot.firmware.watchdog_ms=1000")
     try:
-        eps = _ready_lines(proc, 2)
+        eps = ready_lines(proc, 2)
         assert [e["robot"] for e in eps] == ["emu0001", "emu0002"]
         with MinimalClient.endpoint(eps[1]) as c:
             c.connect(enable=False)

@@ -4,26 +4,16 @@ client (the emulator side) or the driver (sim://)."""
 
 from __future__ import annotations
 
-import json
 import signal
 
 import pytest
-from helpers_cli import cli, one_line, spawn
+from helpers_cli import cli, one_line, ready_lines, spawn
 from minimal_client import MinimalClient
 
 from patrolbot.app import simlink
 from patrolbot.driver.robot import Robot
 from patrolbot.errors import ConfigError, UsageError
 from patrolbot.transport import parse_robot
-
-
-def _ready(proc, n: int) -> list[dict]:
-    eps = []
-    for _ in range(n):
-        line = proc.stdout.readline()
-        assert line, proc.stderr.read()
-        eps.append(json.loads(line))
-    return eps
 
 
 def _identity(ep: dict) -> tuple[str, str, str]:
@@ -44,7 +34,7 @@ def _stop(proc) -> int:
 def test_a_fleet_mixes_models_one_per_robot():
     proc = spawn("sim", "--port", "0", "--json", "--model", "p3dx-sh,p3at-sh,patrolbot-sh")
     try:
-        eps = _ready(proc, 3)  # --robots defaults to the number of models listed
+        eps = ready_lines(proc, 3)  # --robots defaults to the number of models listed
         assert [e["robot"] for e in eps] == ["emu0001", "emu0002", "emu0003"]
         got = [_identity(e) for e in eps]
         assert got == [("p3dx-sh", "p3dx-sh", "EMU0001"), ("p3at-sh", "p3at-sh", "EMU0002"),
@@ -57,7 +47,7 @@ def test_a_fleet_mixes_models_one_per_robot():
 def test_one_model_serves_every_robot():
     proc = spawn("sim", "--port", "0", "--json", "--robots", "2", "--model", "amigo-sh")
     try:
-        eps = _ready(proc, 2)
+        eps = ready_lines(proc, 2)
         assert [_identity(e)[1:] for e in eps] == [("amigo-sh", "EMU0001"), ("amigo-sh", "EMU0002")]
     finally:
         assert _stop(proc) == 0
@@ -68,7 +58,7 @@ def test_the_scenario_names_the_model(tmp_path):
     sc.write_text("name: amigo-demo\nrobot_model: amigo-sh\n")
     proc = spawn("sim", "--port", "0", "--json", "--scenario", str(sc))
     try:
-        (ep,) = _ready(proc, 1)
+        (ep,) = ready_lines(proc, 1)
         assert _identity(ep) == ("amigo-sh", "amigo-sh", "EMU0001")
     finally:
         assert _stop(proc) == 0

@@ -4,28 +4,18 @@ independent minimal client; the parent stops them all and reports one that dies.
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import time
 
 import pytest
-from helpers_cli import cli, one_line, spawn
+from helpers_cli import cli, one_line, ready_lines, spawn
 from minimal_client import MinimalClient
 
 from patrolbot.cli.sim import _slices, process_count
 from patrolbot.errors import UsageError
 from patrolbot.params import load_robot_params
 from sim_server.server import EmulatorServer
-
-
-def _ready(proc, n: int) -> list[dict]:
-    eps = []
-    for _ in range(n):
-        line = proc.stdout.readline()
-        assert line, proc.stderr.read()
-        eps.append(json.loads(line))
-    return eps
 
 
 def _children(pid: int) -> list[int]:
@@ -116,7 +106,7 @@ def test_a_fleet_in_two_processes_is_the_fleet_of_one():
     proc = spawn("sim", "--port", "0", "--json", "--processes", "2",
                  "--model", "p3dx-sh,p3at-sh,patrolbot-sh")
     try:
-        eps = _ready(proc, 3)
+        eps = ready_lines(proc, 3)
         assert [e["robot"] for e in eps] == ["emu0001", "emu0002", "emu0003"]
         assert len(_emulators(proc.pid)) == 2
         # each robot answers on its own port with the model and serial it has in one process
@@ -154,7 +144,7 @@ def test_a_given_base_port_numbers_the_robots_across_processes():
         break
     proc = spawn("sim", "--port", str(base), "--json", "--robots", "4", "--processes", "2")
     try:
-        eps = _ready(proc, 4)
+        eps = ready_lines(proc, 4)
     finally:
         proc.send_signal(signal.SIGINT)
         proc.communicate(timeout=30)
@@ -165,7 +155,7 @@ def test_a_given_base_port_numbers_the_robots_across_processes():
 def test_an_emulator_process_that_dies_ends_the_emulator_with_one_line():
     proc = spawn("sim", "--port", "0", "--json", "--robots", "2", "--processes", "2")
     try:
-        _ready(proc, 2)
+        ready_lines(proc, 2)
         victim, other = _emulators(proc.pid)
         os.kill(victim, signal.SIGKILL)
         out, err = proc.communicate(timeout=30)
