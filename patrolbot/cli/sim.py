@@ -227,7 +227,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError:  # not the main thread (tests calling main() from a thread)
         pass
     if procs > 1:
-        return _run_processes(args, models, robots, procs, scenario.name)
+        return _run_processes(args, robots, procs, scenario.name)
     return _serve(args, models, scenario, world_map, robots)
 
 
@@ -320,14 +320,15 @@ def _slices(robots: int, procs: int) -> list[tuple[int, int]]:
     return out
 
 
-def _run_processes(args: argparse.Namespace, models, robots: int, procs: int, scenario_name: str) -> int:
+def _run_processes(args: argparse.Namespace, robots: int, procs: int, scenario_name: str) -> int:
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
     from ..errors import PatrolbotError
 
     ctx = mp.get_context("spawn")
-    shards = []  # (process, our end of its pipe): it sends its endpoints; closing ours stops it
+    shards = []  # (process, our end of its pipe, its first robot): it sends its endpoints; closing
+    # our end stops it
     try:
         for first, n in _slices(robots, procs):
             port = 0 if not args.port else args.port + first - 1
@@ -336,34 +337,34 @@ def _run_processes(args: argparse.Namespace, models, robots: int, procs: int, sc
                              name=f"patrolbot-sim-{first}", daemon=True)
             pr.start()
             theirs.close()
-            shards.append((pr, ours))
-        endpoints: list[dict] = []
-        for pr, conn in shards:
+            shards.append((pr, ours, first))
+        endpoints: list[dict] = []  # in robot order: the slices are consecutive
+        for pr, conn, first in shards:
             try:
                 kind, payload = conn.recv()
             except EOFError:
-                raise PatrolbotError(f"the emulator process of robots from {pr.name[14:]} ended while "
+                raise PatrolbotError(f"the emulator process of robots from {first} ended while "
                                      f"starting (exit {pr.exitcode})") from None
             if kind == "error":
                 raise payload
             endpoints += payload
-        for ep in sorted(endpoints, key=lambda ep: ep["robot"]):
+        for ep in endpoints:
             print(ready_line(ep, args.json, scenario_name), flush=True)
         while True:  # until SIGINT/SIGTERM, or a process ends (its pipe reads EOF)
-            for ended in wait([conn for _, conn in shards], timeout=1.0):
-                pr = next(p for p, c in shards if c is ended)
+            for ended in wait([conn for _, conn, _ in shards], timeout=1.0):
+                pr, _, first = next(sh for sh in shards if sh[1] is ended)
                 pr.join(2.0)
-                print(f"patrolbot sim: error: the emulator process of robots from {pr.name[14:]} "
+                print(f"patrolbot sim: error: the emulator process of robots from {first} "
                       f"stopped (exit {pr.exitcode})", file=sys.stderr)
                 return 1
     except KeyboardInterrupt:
         return 0  # SIGINT/SIGTERM: a requested, clean stop
     finally:
-        for _, conn in shards:
+        for _, conn, _ in shards:
             conn.close()  # each process reads EOF and stops its robots
-        for pr, _ in shards:
+        for pr, _, _ in shards:
             pr.join(10.0)
-        for pr, _ in shards:
+        for pr, _, _ in shards:
             if pr.is_alive():
                 pr.kill()
                 pr.join(2.0)
