@@ -48,7 +48,8 @@ sense or touch, as before. Robots of a fleet share the map but do not see or tou
 docs/world.md has the details.
 
 exit codes: 0 stopped by SIGINT (Ctrl-C) or SIGTERM, its normal end (like serve); 1 the emulator
-threads died; 2 usage; 69 a port in use or Zenoh unavailable; 78 bad scenario, robot file or model.
+threads (or one of its --processes) died; 2 usage; 69 a port in use or Zenoh unavailable; 78 bad
+scenario, robot file or model.
 """
 
 
