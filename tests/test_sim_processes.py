@@ -169,6 +169,11 @@ def test_an_emulator_process_that_dies_ends_the_emulator_with_one_line():
     assert _gone([other])  # the other process is stopped too
 
 
+def test_a_model_list_that_does_not_match_the_fleet_is_the_usage_error_of_one_process():
+    r = cli("sim", "--port", "0", "--robots", "4", "--processes", "2", "--model", "p3dx-sh,patrolbot-sh")
+    one_line(r, 2, "--model: 2 models for 4 robots")
+
+
 def test_a_bad_map_is_refused_before_any_process_starts(tmp_path):
     bad = tmp_path / "bad.map"
     bad.write_text("2D-Map\nLINES\n1 2 3\nDATA\n")

@@ -26,6 +26,8 @@ import time
 from collections import Counter
 from typing import Any
 
+from sim_server import ROBOTS_PER_PROCESS  # controllers a process, as the emulator's robots
+
 from .common import Emulator, Hub, long_circle, md_table, timed_run
 
 SIZES = (1, 5, 10, 20, 30, 40, 50, 64, 80, 96, 128)  # 128: the emulator's limit (MAX_ROBOTS)
@@ -36,7 +38,6 @@ QUICK_S = 2.0
 WARMUP_CYCLES = 10  # the first second: every controller starting in the same 100 ms
 SETUP_AT_ONCE = 2
 START_S = 60.0  # all robots connected within this
-ROBOTS_PER_PROCESS = 24  # controllers per process at most by default (as `patrolbot sim --processes auto`)
 
 
 def _drive(urls: list[str], dur: float, session: Any, start: Any, setup: Any) -> dict[str, Any]:

@@ -11,6 +11,8 @@ import signal
 import sys
 import threading
 
+from sim_server import ROBOTS_PER_PROCESS  # --processes auto: one process per this many robots
+
 from ..errors import UsageError
 
 SIM_EPILOG = """examples:
@@ -169,9 +171,6 @@ def ready_line(ep: dict, as_json: bool, scenario: str = "nominal", ros2: str | N
     return f"{ep['robot']} ready on {kind} {ep[kind]} (scenario {scenario}" + (f"; {ros2})" if ros2 else ")")
 
 
-ROBOTS_PER_PROCESS = 24  # --processes auto: one emulator process per this many robots, up to the cores
-
-
 def process_count(spec: str | None, robots: int, single_port: bool = False) -> int:
     """How many processes `patrolbot sim --processes SPEC` runs `robots` robots in: a number
     (1..robots), or auto (None): one per ROBOTS_PER_PROCESS robots, at most one per core, and one
@@ -218,8 +217,12 @@ def run(args: argparse.Namespace) -> int:
     robots = args.robots if args.robots is not None else len(models)
     from sim_server.server import MAX_ROBOTS
 
-    if not 1 <= robots <= MAX_ROBOTS:  # the whole fleet's, before it is split over processes
+    # the whole fleet's checks, before it is split over processes
+    if not 1 <= robots <= MAX_ROBOTS:
         raise UsageError(f"--robots must be 1..{MAX_ROBOTS}, got {robots}")
+    if len(models) not in (1, robots):
+        raise UsageError(f"--model: {len(models)} models for {robots} robots (give one model, or one "
+                         f"per robot)")
     single_port = getattr(args, "foxglove", None) is not None or bool(getattr(args, "ros2", False))
     procs = process_count(getattr(args, "processes", None), max(1, robots), single_port)
     # A shell starts background jobs with SIGINT ignored; a service should still stop on it.
