@@ -276,7 +276,7 @@ def test_link_drop_driver_reconnects_with_backoff_and_reports_it(caplog):
 @pytest.mark.slow
 def test_crash_refuses_connections_then_restarts_on_the_same_port_in_power_on_state(caplog):
     caplog.set_level(logging.INFO, logger="patrolbot.robot")
-    server = start_emulator("nominal", ["faults.crash_at_s=1.2", "faults.restart_after_s=1.0"])
+    server = start_emulator("nominal", ["faults.crash_at_s=1.2", "faults.restart_after_s=2.5"])
     try:
         port = int(server.endpoints[0]["tcp"].rpartition(":")[2])
         robot = Robot(tcp_url(server), auto_reconnect=True, reconnect_initial_s=0.1, reconnect_max_s=0.4,
