@@ -355,6 +355,34 @@ def test_path_watch_answers_as_nearest_in_path():
                         assert a.sonar == b.sonar and a.distance_m == pytest.approx(b.distance_m, abs=1e-6)
 
 
+def test_path_watch_answers_as_nearest_in_path_on_every_ring_and_at_range_zero():
+    """Every model's ring with all its transducers reading, ranges on the millimetre as a SIP gives
+    them, and 0 (a reading the layer has shortened by the distance driven since): the same as the
+    reference, to the micrometre (the table's stretches start at 0, so 0 is on an end)."""
+    import random
+
+    from patrolbot.params import load_robot_params
+    from patrolbot.world import PathWatch, nearest_in_path
+
+    rng = random.Random(11)
+    for model in ("patrolbot", "p3dx", "powerbot-sh", "amigo-sh"):
+        p = load_robot_params(model)
+        layout = SonarLayout.from_degrees([(x / 1000, y / 1000, th) for x, y, th in p.sonar.units])
+        body = Body.from_points(p.body.polygon_m)
+        watch = PathWatch(layout, body, 0.05, 5.0)
+        n = len(layout)
+        for k in range(150):
+            readings = {i: round(rng.uniform(0.0, 2.5), 3) for i in range(n)}
+            if k % 3 == 0:
+                readings[rng.randrange(n)] = 0.0
+            for d in (1, -1):
+                a, b = watch.nearest(readings, d), nearest_in_path(readings, layout, body, d, 0.05, 5.0)
+                assert (a is None) == (b is None), (model, readings, d)
+                if a is not None:
+                    assert a.distance_m == pytest.approx(b.distance_m, abs=1e-6), (model, readings, d)
+                    assert a.sonar == b.sonar, (model, readings, d)
+
+
 def test_path_watch_repeats_its_answer_only_for_the_same_echoes():
     """A robot at rest gets the last answer again; any change of an echo (a dict changed in place
     too) is worked out afresh, never a stale obstacle."""

@@ -14,6 +14,7 @@ is what a protective layer in the driver can compute on a real robot.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -228,11 +229,23 @@ def nearest_in_path(
     return PathObstacle(best, who, (float(px[j, k]), float(py[j, k])))
 
 
+_Table = tuple[list[float], list[tuple[tuple[float, float, int], ...]]]  # stretch starts, their lines
+_TABLES: dict[tuple[object, ...], dict[int, list[_Table | None]]] = {}  # PathWatch's, by what they depend on
+
+
 class PathWatch:
     """`nearest_in_path` for one robot, called again and again (a protective layer, every SIP): the
-    transducer poses, the beam's arc and the body's outline worked out once, so that a call is a
-    few array operations on the readings. The same answers as `nearest_in_path` with the same
-    arguments (the body's extent is exactly piecewise linear between its vertices' y: a table)."""
+    same answers as `nearest_in_path` with the same arguments, at a few microseconds an echo.
+
+    Why it can be that cheap: for one transducer and one direction of travel, the gap from the
+    body's outline to an echo at range r is a fixed function of r alone (the transducer's pose, the
+    beam's arc and the body do not change), and an exactly piecewise-linear one: each of the beam's
+    arc points moves on a straight line as r grows, and the body's extent is piecewise linear in y
+    between its vertices (a table with a step of 1e-7 m where an edge runs along x). So the ranges
+    where an arc point enters or leaves the corridor, or crosses a vertex's y, are worked out once,
+    and for each stretch between them the few lines (gap = a + b r, the others dropped where
+    one lies below them at both ends) that can be the nearest. A call is then, per echo, a bisection
+    and one or two multiply-adds in plain Python, instead of some thirty array operations."""
 
     def __init__(self, layout: SonarLayout, body: Body, margin_m: float = 0.0, max_range: float = SONAR_MAX_M,
                  cone_deg: float = 30.0, tie_m: float = 0.01) -> None:
@@ -241,16 +254,90 @@ class PathWatch:
         ts = layout.transducers
         offs = np.radians(np.linspace(-cone_deg / 2.0, cone_deg / 2.0, 7)) if cone_deg > 0 else np.zeros(1)
         h = np.array([t.heading for t in ts], dtype=np.float64).reshape(-1, 1) + offs[None, :]
-        self._tx = np.array([t.x for t in ts], dtype=np.float64).reshape(-1, 1)
-        self._ty = np.array([t.y for t in ts], dtype=np.float64).reshape(-1, 1)
+        self._tx = [float(t.x) for t in ts]
+        self._ty = [float(t.y) for t in ts]
         self._c, self._s = np.cos(h), np.sin(h)
         v = body.points
         self._ylo, self._yhi = float(v[:, 1].min()), float(v[:, 1].max())
         knots = np.unique(np.concatenate([v[:, 1], v[:, 1] - 1e-7, v[:, 1] + 1e-7]))
         self._ky = knots[(knots >= self._ylo) & (knots <= self._yhi)]
         self._kx = {d: body.extent(self._ky, d) for d in (1, -1)}
+        # per direction, per transducer: (stretch starts, lines of each stretch) or None (never in the
+        # path); the same for every robot of one model (a fleet in one process works them out once)
+        key = (tuple((t.x, t.y, t.heading) for t in ts), body.vertices, margin_m, max_range, cone_deg)
+        tables = _TABLES.get(key)
+        if tables is None:
+            tables = {d: [self._table(i, d) for i in range(len(ts))] for d in (1, -1)}
+            if len(_TABLES) >= 64:
+                _TABLES.clear()
+            _TABLES[key] = tables
+        self._tables = tables
         self._last_in: list[tuple[int, float]] | None = None  # the last call's echoes and its answer
         self._last_out: tuple[PathObstacle | None, PathObstacle | None] = (None, None)
+
+    def _table(self, i: int, sign: int) -> _Table | None:
+        """Transducer i, direction sign: the stretches of range [bounds[j], bounds[j + 1]) and on
+        each the lines (a, b, arc point) whose smallest a + b r, floored at 0, is the gap; an empty
+        stretch has no arc point in the corridor. None when no range puts one there."""
+        tx, ty, c, s = self._tx[i], self._ty[i], self._c[i], self._s[i]
+        m, top = self.margin_m, self.max_range
+        ky, kx = self._ky, self._kx[sign]
+        ylo, yhi = self._ylo - m, self._yhi + m
+        cuts = [0.0, top]
+        for k in range(len(c)):
+            if abs(s[k]) > 1e-15:
+                r = (np.concatenate([[ylo, yhi], ky]) - ty) / s[k]
+                cuts += [float(x) for x in r if 0.0 < x < top]
+            if abs(c[k]) > 1e-15 and 0.0 < -tx / c[k] < top:
+                cuts.append(-tx / c[k])
+        bounds = sorted(set(cuts))
+        lo = np.array(bounds[:-1])
+        mid = (lo + np.array(bounds[1:])) / 2.0
+        px = tx + mid[:, None] * c[None, :]  # (stretches, arc points) at each stretch's middle
+        py = ty + mid[:, None] * s[None, :]
+        inside = (py >= ylo) & (py <= yhi) & (sign * px > 0)
+        yc = np.clip(py, self._ylo, self._yhi)
+        j = np.clip(np.searchsorted(ky, yc, side="right") - 1, 0, len(ky) - 2)
+        slope = np.where(py == yc, (kx[j + 1] - kx[j]) / (ky[j + 1] - ky[j]), 0.0)  # d ext / d y
+        ext0 = kx[j] + slope * (ty - ky[j])  # ext = ext0 + slope * s * r on the stretch
+        ext0 = np.where(py == yc, ext0, np.interp(yc, ky, kx))
+        a = sign * (tx - ext0)
+        b = sign * (c[None, :] - slope * s[None, :])
+        if not inside.any():
+            return None
+        hi = np.array(bounds[1:])
+        pieces: list[tuple[tuple[float, float, int], ...]] = []
+        for q in range(len(lo)):
+            ks = np.flatnonzero(inside[q])
+            at_lo = a[q, ks] + b[q, ks] * lo[q]
+            at_hi = a[q, ks] + b[q, ks] * hi[q]
+            keep = []
+            for u, arc in enumerate(ks.tolist()):  # a line below or on another at both ends hides it
+                hidden = any(
+                    (at_lo[w] <= at_lo[u] and at_hi[w] <= at_hi[u])
+                    and (at_lo[w] < at_lo[u] or at_hi[w] < at_hi[u] or w < u)
+                    for w in range(len(ks)) if w != u
+                )
+                if not hidden:
+                    keep.append((float(a[q, arc]), float(b[q, arc]), arc))
+            pieces.append(tuple(keep))
+        return bounds, pieces
+
+    def _at(self, i: int, r: float, sign: int) -> tuple[float, int]:
+        """The smallest gap of transducer i's arc points at range r and its arc point (inf, -1: none
+        in the corridor), worked out point by point."""
+        m = self.margin_m
+        g, kk = math.inf, -1
+        for k in range(self._c.shape[1]):
+            px = self._tx[i] + r * float(self._c[i, k])
+            py = self._ty[i] + r * float(self._s[i, k])
+            if not (self._ylo - m <= py <= self._yhi + m and sign * px > 0):
+                continue
+            ext = float(np.interp(min(max(py, self._ylo), self._yhi), self._ky, self._kx[sign]))
+            x = sign * (px - ext)
+            if x < g:
+                g, kk = x, k
+        return g, kk
 
     def nearest(self, readings: Mapping[int, float], direction: int = 1) -> PathObstacle | None:
         """As `nearest_in_path(readings, layout, body, direction, margin_m, max_range, cone_deg, tie_m)`."""
@@ -270,28 +357,41 @@ class PathWatch:
         return self._last_out
 
     def _both(self, echoes: list[tuple[int, float]]) -> tuple[PathObstacle | None, PathObstacle | None]:
-        rows = [i for i, _ in echoes]
-        at = np.array(rows)
-        rng = np.array([v for _, v in echoes], dtype=np.float64)[:, None]
-        px = self._tx.take(at, axis=0) + rng * self._c.take(at, axis=0)
-        py = self._ty.take(at, axis=0) + rng * self._s.take(at, axis=0)
-        m = self.margin_m
-        across = (py >= self._ylo - m) & (py <= self._yhi + m)
-        yc = np.clip(py, self._ylo, self._yhi)
         out: list[PathObstacle | None] = []
         for sign in (1, -1):
-            inside = across & (px > 0) if sign > 0 else across & (px < 0)
-            if not inside.any():
+            tables = self._tables[sign]
+            best, bi, bk, br = math.inf, -1, 0, 0.0
+            seen: list[tuple[float, int]] = []
+            for i, r in echoes:
+                table = tables[i]
+                if table is None:
+                    continue
+                bounds, pieces = table
+                q = bisect_right(bounds, r) - 1
+                if q < 0 or q >= len(pieces):
+                    continue
+                if r == bounds[q]:  # on a stretch's end (a range of 0, say): the arc points one by one
+                    g, kk = self._at(i, r, sign)
+                    if kk < 0:
+                        continue
+                else:
+                    if not pieces[q]:
+                        continue
+                    g, kk = math.inf, 0
+                    for a, b, k in pieces[q]:
+                        x = a + b * r
+                        if x < g:
+                            g, kk = x, k
+                if g < 0.0:
+                    g = 0.0
+                seen.append((g, i))
+                if g < best:
+                    best, bi, bk, br = g, i, kk, r
+            if bi < 0:
                 out.append(None)
                 continue
-            ext = np.interp(yc, self._ky, self._kx[sign])
-            gap = px - ext if sign > 0 else ext - px
-            np.maximum(gap, 0.0, out=gap)
-            gap[~inside] = np.inf
-            per = gap.min(axis=1)
-            j = int(per.argmin())
-            best = float(per[j])
-            k = int(gap[j].argmin())
-            who = tuple(rows[i] for i in np.flatnonzero(per <= best + self.tie_m).tolist())
-            out.append(PathObstacle(best, who, (float(px[j, k]), float(py[j, k]))))
+            cut = best + self.tie_m
+            who = tuple(i for g, i in seen if g <= cut)
+            point = (self._tx[bi] + br * float(self._c[bi, bk]), self._ty[bi] + br * float(self._s[bi, bk]))
+            out.append(PathObstacle(best, who, point))
         return out[0], out[1]
