@@ -4,7 +4,7 @@
 # sim://` and `patrolbot serve sim://` until it is ready on Zenoh (.ci/serve_ready.py); then follow
 # docs/robot-pc.md step by step with that wheel (.ci/robot_pc_check.py: every command block of the
 # page, in a sandbox root, the robot emulated on a pty, the systemd unit run as systemd runs it);
-# then install it again with every extra (plots, foxglove, ros2, dask) in a second venv and use each.
+# then install it again with every extra (plots, foxglove, ros2, dask, fast) in a second venv and use each.
 # Every Zenoh endpoint is an explicit free loopback port (never the default 7447), multicast off.
 #
 #   bash .ci/wheel_check.sh            # from anywhere; exits non-zero on the first failure
@@ -76,14 +76,28 @@ python3 "$repo/.ci/robot_pc_check.py" --wheel "$wheel" --emulator "$work/venv/bi
     --work "$work/robot-pc" >"$work/robot-pc.log" 2>&1 || { cat "$work/robot-pc.log"; exit 1; }
 tail -1 "$work/robot-pc.log"
 
-step "the extras on this wheel: plots, foxglove, ros2, dask (a second fresh venv)"
+step "the extras on this wheel: plots, foxglove, ros2, dask, fast (a second fresh venv)"
 python3 -m venv "$work/venv-extras"
 "$work/venv-extras/bin/python" -m pip install -q --upgrade pip >/dev/null 2>&1
-"$work/venv-extras/bin/pip" install -q "$wheel[plots,foxglove,ros2,dask]" >"$work/extras-install.log" 2>&1 \
+"$work/venv-extras/bin/pip" install -q "$wheel[plots,foxglove,ros2,dask,fast]" >"$work/extras-install.log" 2>&1 \
     || { cat "$work/extras-install.log"; exit 1; }
 mkdir "$work/extras" && (
     cd "$work/extras"
     export PATH="$work/venv-extras/bin:$PATH"
+    # the fast extra: the installed copy's world casts compiled, and the same as in numpy
+    python - <<'PY'
+import numpy as np
+from patrolbot.bench.world import scanned_building
+from patrolbot.world import World
+wm = scanned_building(seed=3, n_lines=100, n_points=5000)
+a, b = World(wm), World(wm, compiled=False)
+assert a.compiled and not b.compiled
+rng = np.random.default_rng(0)
+t = rng.uniform(-np.pi, np.pi, 2000)
+rays = np.column_stack((rng.uniform(0, 60, 2000), rng.uniform(0, 40, 2000), np.cos(t), np.sin(t)))
+assert np.array_equal(a.cast(rays, 5.0).distance, b.cast(rays, 5.0).distance)
+print("fast: compiled cast equals numpy on", len(rays), "rays")
+PY
     patrolbot foxglove-layout --out layout.json
     python -c 'import json; json.load(open("layout.json"))'
     mkdir logs

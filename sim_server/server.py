@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 from patrolbot.errors import UnavailableError, UsageError
 from patrolbot.params import RobotParams
-from patrolbot.world import World, WorldMap
+from patrolbot.world import World, WorldMap, fast
 
 from .emulator import RobotEmulator
 from .faults import link_factory_for
@@ -22,6 +22,7 @@ from .world import scenario_map
 
 log = logging.getLogger(__name__)
 
+LARGE_FLEET = 16  # robots in a map from which the numpy sonar is worth a warning (the `fast` extra)
 MAX_ROBOTS = 128  # one thread each; high enough that the fleet benchmark finds its own limit first
 
 
@@ -93,6 +94,10 @@ class EmulatorServer:
         self.lockstep_spin_s = lockstep_spin_s if allow_lockstep and robots == 1 else 0.0
         wm = scenario_map(scenario, world_map)  # a malformed file: ConfigError naming file and line
         self.world: World | None = None if wm is None else World(wm)
+        if (self.world is not None and not self.world.compiled and self.fleet_size >= LARGE_FLEET
+                and self.first_robot == 1):  # (once for a fleet over several processes)
+            log.warning("%d robots in a map with the sonar cast in numpy (%s): each SIP costs about "
+                        "5x the CPU it would compiled", self.fleet_size, fast.why_not())
         self._emulators: list[RobotEmulator] = []
         self._endpoints: list[Endpoint] = []
         self._threads: list[RobotThread] = []

@@ -350,7 +350,8 @@ def long_circle(duration_s: float, settle_s: float = 1.0) -> Any:
 def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: float = 1.0,
               session: Any = None, mcap_path: str | None = None, controller: str = "smc",
               stale_s: float = 0.3, on_connected: Any = None, on_ready: Any = None, params: Any = None,
-              before_connect: Any = None, extra_sinks: Any = None, after_cycle: Any = None) -> CycleLog:
+              before_connect: Any = None, extra_sinks: Any = None, after_cycle: Any = None,
+              cpu_times: bool = True) -> CycleLog:
     """One tracking run on `url` recording per-cycle times; telemetry on when session/mcap_path given.
 
     on_connected(robot) runs right after the connection; on_ready(robot) after all set-up (the law,
@@ -358,7 +359,9 @@ def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: flo
     before_connect() just before the handshake. params: RobotParams given to the driver and the law
     (None: chosen from the robot's subclass, as `patrolbot run` does). extra_sinks(robot_id) adds
     sinks (placed before the Zenoh sink, so they close before it). after_cycle(k) runs after cycle
-    k's times are taken (its own cost falls in cycle k+1).
+    k's times are taken (its own cost falls in cycle k+1). cpu_times=False: no per-cycle CPU times
+    (`proc_cpu`, `thread_cpu` stay empty): a process's CPU time sums all its threads, a system call
+    that costs a fleet of robot threads in one process more than some of what it measures.
     """
     from patrolbot.driver.robot import Robot
 
@@ -384,8 +387,9 @@ def timed_run(url: str, reference: Any, *, lockstep: bool = False, settle_s: flo
     def on_cycle(k: int, st: Any, out: Any) -> None:
         log.sip_t.append(st.t)
         log.robot_t.append(st.robot_time)
-        log.proc_cpu.append(time.process_time())
-        log.thread_cpu.append(time.thread_time())
+        if cpu_times:
+            log.proc_cpu.append(time.process_time())
+            log.thread_cpu.append(time.thread_time())
         if after_cycle is not None:
             after_cycle(k)
 

@@ -64,7 +64,7 @@ def _drive(urls: list[str], dur: float, session: Any, start: Any, setup: Any) ->
 
     def drive(i: int) -> None:
         try:
-            logs[i] = timed_run(urls[i], ref, session=session, params=params,
+            logs[i] = timed_run(urls[i], ref, session=session, params=params, cpu_times=False,
                                 before_connect=lambda: setup.acquire(timeout=START_S), on_ready=ready)
         except Exception as exc:  # one robot failing to connect is a result, not a crash
             setup.release()  # (an extra permit after a failure only speeds up the others)

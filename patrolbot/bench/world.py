@@ -33,6 +33,7 @@ from patrolbot.world import (
     SonarLayout,
     World,
     WorldMap,
+    fast,
     format_map,
     make_map,
     nearest_obstacle,
@@ -284,7 +285,12 @@ def run(quick: bool = False, **_: Any) -> dict[str, Any]:
         raise RuntimeError("the indexed and the brute-force world disagree; the benchmark would mislead")
     n = 200 if quick else 3000
     others = {f"cell_{c:g}": World(parsed, cell_m=c) for c in (0.25, 0.5, 1.0)}
+    # the same index cast in numpy beside the compiled one (world.fast, the `fast` extra)
+    plain = World(parsed, compiled=False) if world.compiled else None
+    if plain is not None and abs(_checksum(world, check) - _checksum(plain, check)) > 1e-9:
+        raise RuntimeError("the compiled and the numpy world disagree; the benchmark would mislead")
     runs = _cycle_costs({"indexed": (world, rooms), "near_walls": (world, walls),
+                         **({"numpy": (plain, rooms)} if plain is not None else {}),
                          **{k: (w, rooms) for k, w in others.items()}}, n)
     indexed, near_walls = runs["indexed"], runs["near_walls"]
     bf = _cycle_costs({"brute": (brute, rooms)}, 5 if quick else 40)["brute"]
@@ -305,7 +311,8 @@ def run(quick: bool = False, **_: Any) -> dict[str, Any]:
         "map": {"lines": len(m.lines), "points": len(m.points), "size_m": [60, 40], "file_bytes": len(text),
                 "parse_ms": round(parse_ms, 1)},
         "index": {"cell_m": world.cell, "cells": world.ncells, "build_ms": round(min(builds), 1)},
-        "indexed": indexed, "near_walls": near_walls, "brute_force": bf,
+        "compiled": world.compiled, "compiled_off_because": fast.why_not(),
+        "indexed": indexed, "near_walls": near_walls, "brute_force": bf, "numpy": runs.get("numpy"),
         "speedup_brute_over_indexed": round(ratio, 1), "cell_sizes": cells,
         "beam_sonar_ms": _stats(beam_ms), "touching_ms": _stats(touch_ms),
         "target_ms": TARGET_MS, "target_met": indexed["total"]["mean_ms"] <= TARGET_MS,
@@ -315,10 +322,14 @@ def run(quick: bool = False, **_: Any) -> dict[str, Any]:
 
 def table(res: dict[str, Any]) -> str:
     rows = []
-    for name, key in (("grid index, in the rooms", "indexed"),
-                      ("grid index, 2-30 cm from a wall", "near_walls"),
-                      ("brute force (every item), in the rooms", "brute_force")):
-        r = res[key]
+    how = "compiled" if res.get("compiled") else "numpy"
+    for name, key in ((f"grid index ({how}), in the rooms", "indexed"),
+                      (f"grid index ({how}), 2-30 cm from a wall", "near_walls"),
+                      ("grid index in numpy (no numba), in the rooms", "numpy"),
+                      (f"brute force (every item, {how}), in the rooms", "brute_force")):
+        r = res.get(key)
+        if r is None:
+            continue
         rows.append([name, r["cycles"], r["sonar"]["mean_ms"], r["collision"]["mean_ms"],
                      r["total"]["mean_ms"], r["total"]["p50_ms"], r["total"]["p99_ms"]])
     out = md_table(["world", "cycles", "sonar ms", "collision ms", "cycle ms (mean)", "p50", "p99"], rows,

@@ -52,9 +52,15 @@ def point_cloud(t_ns: int, frame_id: str, names: tuple[str, ...],
     else:
         flat = [v for row in rows for v in row]
         data = struct.pack(f"<{len(flat)}f", *flat) if flat else b""
+    fields = _FIELDS.get(names)
+    if fields is None:  # the same few layouts again and again: built once each (never changed)
+        fields = _FIELDS[names] = [{"name": name, "offset": 4 * i, "type": FLOAT32}
+                                   for i, name in enumerate(names)]
     return {"timestamp": rec.stamp(t_ns), "frame_id": frame_id, "pose": _ORIGIN, "point_stride": 4 * n,
-            "fields": [{"name": name, "offset": 4 * i, "type": FLOAT32} for i, name in enumerate(names)],
-            "data": base64.b64encode(data).decode("ascii")}
+            "fields": fields, "data": base64.b64encode(data).decode("ascii")}
+
+
+_FIELDS: dict[tuple[str, ...], list[dict[str, Any]]] = {}
 
 
 def unpack_points(payload: dict[str, Any]) -> list[dict[str, float]]:
@@ -117,7 +123,8 @@ class SensorRecords:
             for i in [i for i, (_, t) in kept.items() if not 0 <= t_ns - t <= keep]:
                 del kept[i]
         top = self.max_range_m
-        readings, points = [], []
+        readings: list[dict[str, Any]] = []
+        flat: list[float] = []  # the echoes' points, x y z range each (viz/sonar)
         for i in sorted(kept):
             r, t = kept[i]
             x, y, th, c, s = axes[i]
@@ -126,11 +133,11 @@ class SensorRecords:
                              "age_s": 0.0 if t == t_ns else round((t_ns - t) / 1e9, 3),
                              "x": x, "y": y, "heading": th})
             if echo:
-                points.append((x + r * c, y + r * s, 0.0, r))
+                flat += (x + r * c, y + r * s, 0.0, r)
         stamp = rec.stamp(t_ns)
         state = {"timestamp": stamp, "frame_id": self.frame_id, "min_range_m": self.min_range_m,
                  "max_range_m": top, "readings": readings}
-        cloud = point_cloud(t_ns, self.frame_id, SONAR_FIELDS, points)
+        cloud = point_cloud(t_ns, self.frame_id, SONAR_FIELDS, struct.pack(f"<{len(flat)}f", *flat))
         return [new_record(*self._routes["state/sonar"], orjson.dumps(state), t_ns, t_ns),
                 new_record(*self._routes["viz/sonar"], orjson.dumps(cloud), t_ns, t_ns)]
 

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ..errors import ConfigError
+from . import fast
 from .geometry import Array
 from .mapfile import WorldMap
 
@@ -31,6 +33,12 @@ KIND_LINE, KIND_BOX, KIND_POINT = 0, 1, 2
 KIND_NAMES = ("line", "box", "point")
 DEFAULT_CELL_M = 0.4  # the fastest of 0.25..1 m on a building (patrolbot bench world)
 MAX_CELLS = 4_000_000  # a larger map gets larger cells (a 100 km map would need 6e10 at 0.4 m)
+
+
+_NO_KIND: npt.NDArray[np.int8] = np.zeros(0, np.int8)  # RayHits without detail: kind and normal empty
+_NO_NORMAL: Array = np.zeros((0, 2))
+_NO_KIND.setflags(write=False)
+_NO_NORMAL.setflags(write=False)
 
 
 def _ray_seg(r4: Array, seg: Array) -> Array:
@@ -92,6 +100,7 @@ class World:
         cell_m: float = DEFAULT_CELL_M,
         point_radius_m: float | None = None,
         indexed: bool = True,
+        compiled: bool | None = None,
     ) -> None:
         self.map = worldmap
         box_segs = [s for b in worldmap.boxes for s in b.segments()]
@@ -118,6 +127,18 @@ class World:
         self._seg_ae_filed = self._seg_ae[self._seg_items]
         self._pt_filed = self.points.reshape(-1, 2)[self._pt_items]
         self._clear = self._clear_cells()
+        # the single-ray cast compiled (world.fast, the `fast` extra) unless compiled=False; the
+        # same answers bit for bit. Compiled (or loaded from numba's cache) here, not in a SIP.
+        self._fast = fast.single_ray_cast() if compiled is not False else None
+        if compiled and self._fast is None:
+            raise ConfigError(f"the compiled world is not available: {fast.why_not()}")
+        if self._fast is not None:
+            self.cast(np.array([[self.x0, self.y0, 1.0, 0.0]]), 1.0)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether casts without detail run compiled (numba) rather than in numpy."""
+        return self._fast is not None
 
     # ------------------------------------------------------------------------------- building
 
@@ -251,6 +272,11 @@ class World:
 
     def cast(self, rays: Array, max_range: float, detail: bool = False) -> RayHits:
         """`raycast` of rays given as rows (ox, oy, dx, dy), an (R, 4) array."""
+        if self._fast is not None and not detail:
+            best = self._fast(np.ascontiguousarray(rays, dtype=np.float64), float(max_range), self.cell,
+                              self.x0, self.y0, self.nx, self.ny, self._seg_start, self._seg_ae_filed,
+                              self._pt_start, self._pt_filed, self.point_radius)
+            return RayHits(best, _NO_KIND, _NO_NORMAL)
         nr = len(rays)
         c = self.cell
         step = c / 2.0
@@ -290,7 +316,7 @@ class World:
         seg_best = best.copy() if detail else best
         np.minimum.at(best, qray, qd)
         if not detail:
-            return RayHits(best, np.zeros(0, np.int8), np.zeros((0, 2)))
+            return RayHits(best, _NO_KIND, _NO_NORMAL)
         return self._detail(rays, best, seg_best, sray, sitem, sd, qray, qitem, qd, max_range)
 
     def _detail(
