@@ -403,3 +403,19 @@ def test_path_watch_repeats_its_answer_only_for_the_same_echoes():
     assert ahead.distance_m < first[0].distance_m
     readings.update({3: 5.0, 4: 5.0})  # the echoes ahead gone: nothing ahead any more
     assert watch.both(readings)[0] is None and watch.both({}) == (None, None)
+
+
+def test_the_layer_is_set_up_when_connect_returns_not_in_the_first_cycle():
+    """The handshake names the robot's parameter set; the layer builds its path tables then, under
+    the link's lock, so that a run's first cycle (a fleet's first cycles all at once) does not."""
+    from patrolbot.app import simlink
+    from patrolbot.driver.robot import Robot
+    from patrolbot.world import load_map
+
+    simlink.register()
+    with Robot("sim://", transport_options={"world_map": load_map("room")}) as rob:  # connects
+        layer = rob._protect
+        assert layer._watch is not None and layer._params is not None
+        watch = layer._watch
+        rob.next_state(timeout=2.0)
+        assert layer._watch is watch  # the first state set nothing up again

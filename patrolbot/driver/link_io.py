@@ -20,6 +20,7 @@ import select
 import selectors
 import threading
 import time
+from collections.abc import Callable
 
 from ..errors import LinkError, LinkTimeout, PatrolbotError
 from ..transport import Transport
@@ -69,6 +70,11 @@ class LinkIO:
             # open (OPEN sent), so close it cleanly like close() does before releasing the link.
             self.close(waiting_in=(LinkState.CONNECTED, LinkState.CONNECTING))
             raise
+
+    def call_locked(self, fn: Callable[[], object]) -> None:
+        """fn() with the lock that the states are handled under (nothing is handled meanwhile)."""
+        with self._cond:
+            fn()
 
     def close(self, waiting_in: tuple[LinkState, ...] = (LinkState.CONNECTED,)) -> None:
         """Start the session's clean close, wait (bounded) while the link is in one of `waiting_in`

@@ -191,6 +191,12 @@ class Protector:
         elif self._limit == "off":
             self._set_limit("none", "")
 
+    def prepare(self) -> None:
+        """Set up for the robot's parameter set now that the handshake has named it (the end of
+        connect, with the link's lock held), not at the first state after: the path tables and
+        the rest are built before a run's first cycle, not inside it."""
+        self._ready()
+
     def _ready(self) -> bool:
         params = self._intake.params
         if params is not None and params is not self._params:

@@ -148,6 +148,7 @@ class Robot:
             self._intake.prepare()  # the parameter sets: YAML here, never in the I/O thread
         self._io.connect(self.options.connect_timeout_s)
         assert self._intake.info is not None
+        self._io.call_locked(self._protect.prepare)  # its set-up here, not in a run's first cycle
         return self._intake.info
 
     def close(self) -> None:
