@@ -19,6 +19,7 @@ there (the robots do not see or touch each other).
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import threading
@@ -61,6 +62,7 @@ def _drive(urls: list[str], dur: float, session: Any, start: Any, setup: Any) ->
         start.wait()
         if not cpu0:
             cpu0.append(time.process_time())
+            gc.freeze()  # every robot of this process set up: as `patrolbot run` does after set-up
 
     def drive(i: int) -> None:
         try:

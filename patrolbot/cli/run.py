@@ -334,7 +334,18 @@ def _run(args: argparse.Namespace, plan: RunPlan, fox: Any, on_cycle: Any) -> Ru
     from ..app.runner import run_tracking
     from ._ros2 import run_setup
 
-    return run_tracking(plan, sinks=run_setup(args, plan, extra=[fox]), on_cycle=on_cycle)
+    return run_tracking(plan, sinks=run_setup(args, plan, extra=[fox]), on_cycle=on_cycle,
+                        on_ready=_freeze_setup)
+
+
+def _freeze_setup(_robot: Any) -> None:
+    """Set-up is done (modules, parameter sets, the map, the law, the sinks): frozen, those objects
+    are not walked again by a full garbage collection, a pause of 10-30 ms inside a cycle otherwise
+    (as `patrolbot sim` does after its start-up). Only the command does this, not the library: a
+    program that calls run_tracking itself keeps its own collector settings."""
+    import gc
+
+    gc.freeze()
 
 
 TABLE_ROWS = (
