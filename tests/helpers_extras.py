@@ -22,6 +22,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "ros2": ("rosbags", "xxhash"),
     "dask": ("distributed",),
     "plots": ("matplotlib",),
+    "fast": ("numba",),
 }
 
 

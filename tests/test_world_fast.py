@@ -16,13 +16,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers_extras import needs
 
 from patrolbot.world import World, load_map
 from patrolbot.world import fast as fast_mod
 
 MAPS = Path(__file__).resolve().parents[1] / "configs" / "maps"
 
-needs_numba = pytest.mark.skipif(not fast_mod.available(), reason=f"compiled world off: {fast_mod.why_not()}")
+# numba missing: the extra's usual reason; installed but switched off (PATROLBOT_NUMBA=0): that
+needs_numba = needs("fast") if not fast_mod.available() and fast_mod.why_not().startswith("numba is not") \
+    else pytest.mark.skipif(not fast_mod.available(), reason=f"compiled world off: {fast_mod.why_not()}")
 
 
 def _rays(bounds: tuple[float, float, float, float], n: int, seed: int) -> np.ndarray:
