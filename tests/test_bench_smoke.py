@@ -148,6 +148,9 @@ def test_fleet_in_the_building(capsys):
     r = _bench(capsys, "fleet", "--quick", "--json", "--sizes", "2", "--duration", "1.5", "--map", "building")
     row = r["per_n"][0]
     assert r["map"] == "building" and row["robots"] == 2 and not row["errors"] and row["cycles"] >= 20
+    from patrolbot.world import fast
+
+    assert r["sonar_compiled"] is fast.available()  # the figures say how the emulator cast its sonar
 
 
 @pytest.mark.slow

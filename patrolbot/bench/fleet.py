@@ -86,6 +86,13 @@ def _drive(urls: list[str], dur: float, session: Any, start: Any, setup: Any) ->
             "cpu_s": cpu1 - (cpu0[0] if cpu0 else cpu1)}
 
 
+def _compiled() -> bool:
+    """Whether the emulator's sonar casts compiled (it runs with this environment: the same answer)."""
+    from patrolbot.world import fast
+
+    return fast.available()
+
+
 def _worker(urls: list[str], dur: float, endpoint: str, start: Any, setup: Any, out: Any) -> None:
     """A controller process: its share of the robots, its own Zenoh session to the hub."""
     from patrolbot.telemetry.zenoh_config import zenoh_config
@@ -207,7 +214,8 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
         finally:
             session.close()
     return {"max_robots_no_miss": best, "duration_s": dur, "cores": os.cpu_count(), "per_n": rows,
-            "sizes_tried": plan, "quick": quick, "workers": workers or "auto", "map": world_map}
+            "sizes_tried": plan, "quick": quick, "workers": workers or "auto", "map": world_map,
+            "sonar_compiled": _compiled() if world_map else None}
 
 
 def table(res: dict[str, Any]) -> str:
@@ -221,7 +229,9 @@ def table(res: dict[str, Any]) -> str:
              r["hub_received"]] for r in res["per_n"]]
     head = md_table(hdr, rows, "{:.3f}")
     if res.get("map"):
-        head = f"every robot in the map {res['map']} (sonar and contact in the emulator):\n\n" + head
+        how = "compiled" if res.get("sonar_compiled") else "in numpy, without the fast extra"
+        head = (f"every robot in the map {res['map']} (sonar and contact in the emulator; the sonar "
+                f"{how}):\n\n" + head)
     if res.get("quick"):
         tried = ", ".join(str(n) for n in res.get("sizes_tried") or [r["robots"] for r in res["per_n"]])
         return (head + f"\n\n--quick: only N = {tried}, {res['duration_s']:g} s each -- a check that the "
