@@ -271,6 +271,7 @@ def run(quick: bool = False, **_: Any) -> dict[str, Any]:
     parsed = parse_map(text, "building.map")
     parse_ms = (time.perf_counter() - t0) * 1000.0
     builds = []
+    World(parsed)  # untimed: the first one in a process loads (or compiles) the compiled cast
     for _i in range(1 if quick else 3):
         t0 = time.perf_counter()
         world = World(parsed)
