@@ -94,7 +94,8 @@ class EmulatorServer:
         self.lockstep_spin_s = lockstep_spin_s if allow_lockstep and robots == 1 else 0.0
         wm = scenario_map(scenario, world_map)  # a malformed file: ConfigError naming file and line
         self.world: World | None = None if wm is None else World(wm)
-        if (self.world is not None and not self.world.compiled and self.fleet_size >= LARGE_FLEET
+        compiled = self.world is not None and self.world.compiled  # loaded now, not in a first SIP
+        if (self.world is not None and not compiled and self.fleet_size >= LARGE_FLEET
                 and self.first_robot == 1):  # (once for a fleet over several processes)
             log.warning("%d robots in a map with the sonar cast in numpy (%s): each SIP costs about "
                         "5x the CPU it would compiled", self.fleet_size, fast.why_not())

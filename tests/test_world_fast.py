@@ -80,3 +80,18 @@ def test_compiled_world_asked_for_without_numba_is_one_clear_error() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "the compiled world is not available: PATROLBOT_NUMBA=0"
+
+
+@needs_numba
+def test_a_world_built_for_a_path_check_does_not_load_numba():
+    """A run's preflight builds a world and only checks the path: numba (half a second to import)
+    is loaded at the first cast, or when an emulator asks `compiled` at start-up, not before."""
+    code = ("import sys\nfrom patrolbot.world import World, load_map, path_clearance, Body, Pose\n"
+            f"w = World(load_map({str(MAPS / 'room.map')!r}))\n"
+            "body = Body.rectangle(0.3, 0.2, 0.25)\n"
+            "path_clearance(w, body, [Pose(0.0, 0.0, 0.0), Pose(0.5, 0.0, 0.0)], 0.1)\n"
+            "print('numba' in sys.modules)\n"
+            "print(w.compiled, 'numba' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "True", "True"]

@@ -17,6 +17,7 @@ before the nearest wall they hit, since a point beyond it cannot be the first ec
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -128,17 +129,26 @@ class World:
         self._pt_filed = self.points.reshape(-1, 2)[self._pt_items]
         self._clear = self._clear_cells()
         # the single-ray cast compiled (world.fast, the `fast` extra) unless compiled=False; the
-        # same answers bit for bit. Compiled (or loaded from numba's cache) here, not in a SIP.
-        self._fast = fast.single_ray_cast() if compiled is not False else None
-        if compiled and self._fast is None:
+        # same answers bit for bit. Loaded at the first cast or the first look at `compiled` (an
+        # emulator looks at start-up), so a world built only for a path check never imports numba.
+        self._want_fast = compiled is not False
+        self._fast: Callable[..., Array] | None = None
+        self._fast_ready = False
+        if compiled and fast.single_ray_cast() is None:
             raise ConfigError(f"the compiled world is not available: {fast.why_not()}")
-        if self._fast is not None:
-            self.cast(np.array([[self.x0, self.y0, 1.0, 0.0]]), 1.0)
+
+    def _compiled_cast(self) -> Callable[..., Array] | None:
+        if not self._fast_ready:
+            self._fast_ready = True
+            self._fast = fast.single_ray_cast() if self._want_fast else None
+            if self._fast is not None:  # numba's first call (its cache loaded): here, not in a SIP
+                self.cast(np.array([[self.x0, self.y0, 1.0, 0.0]]), 1.0)
+        return self._fast
 
     @property
     def compiled(self) -> bool:
-        """Whether casts without detail run compiled (numba) rather than in numpy."""
-        return self._fast is not None
+        """Whether casts without detail run compiled (numba) rather than in numpy (loads it)."""
+        return self._compiled_cast() is not None
 
     # ------------------------------------------------------------------------------- building
 
@@ -272,8 +282,9 @@ class World:
 
     def cast(self, rays: Array, max_range: float, detail: bool = False) -> RayHits:
         """`raycast` of rays given as rows (ox, oy, dx, dy), an (R, 4) array."""
-        if self._fast is not None and not detail:
-            best = self._fast(np.ascontiguousarray(rays, dtype=np.float64), float(max_range), self.cell,
+        cast_single = None if detail else (self._fast if self._fast_ready else self._compiled_cast())
+        if cast_single is not None:
+            best = cast_single(np.ascontiguousarray(rays, dtype=np.float64), float(max_range), self.cell,
                               self.x0, self.y0, self.nx, self.ny, self._seg_start, self._seg_ae_filed,
                               self._pt_start, self._pt_filed, self.point_radius)
             return RayHits(best, _NO_KIND, _NO_NORMAL)
