@@ -279,3 +279,23 @@ def test_an_emulator_of_several_processes_counts_their_cpu():
     finally:
         parent.kill()
         parent.wait()
+
+
+def test_the_speed_probe_samples_a_fixed_unit_of_work_while_it_runs():
+    import time
+
+    from patrolbot.bench.common import SpeedProbe, probe_unit, quiet_probe
+
+    one = probe_unit()
+    assert one > 0 and probe_unit(4 * 60_000) > 2 * one  # four times the work: more CPU time
+    assert 0 < quiet_probe(2) <= 3 * one  # the fastest of a few (the host may change speed between)
+    with SpeedProbe(period_s=0.05) as probe:
+        time.sleep(0.6)
+    s = probe.summary()
+    assert 5 <= s["probe_samples"] <= 13, s  # one unit a period, not a busy loop
+    assert s["probe_samples"] == len(probe.samples) and s["probe_ms_p50"] <= s["probe_ms_p90"]
+    assert not probe._thread.is_alive()  # stopped and joined on exit
+    n = len(probe.samples)
+    time.sleep(0.15)
+    assert len(probe.samples) == n  # and it samples nothing after
+    assert SpeedProbe().summary() == {"probe_ms_p50": None, "probe_ms_p90": None, "probe_samples": 0}

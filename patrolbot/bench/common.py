@@ -244,6 +244,61 @@ class Hub:
                 self.proc.stdout.close()
 
 
+PROBE_LOOPS = 60_000  # ~4-7 ms of pure Python on the reference machine
+
+
+def probe_unit(loops: int = PROBE_LOOPS) -> float:
+    """One fixed unit of pure-Python work; -> the CPU time it took this thread (ms)."""
+    c = time.thread_time()
+    s = 0
+    for i in range(loops):
+        s += i * i % 7
+    return (time.thread_time() - c) * 1000.0
+
+
+def quiet_probe(units: int = 5) -> float:
+    """The fastest of a few probe units (ms): the host's speed before a benchmark starts anything."""
+    best = math.inf
+    for _ in range(max(1, units)):
+        best = min(best, probe_unit())
+        time.sleep(0.02)
+    return best
+
+
+class SpeedProbe:
+    """The host's speed while a benchmark runs: one probe unit every `period_s` in a thread of this
+    process, timed by that thread's CPU clock (waiting for a core or the interpreter lock does not
+    count; a slower core does). On a shared virtual machine the same work takes up to 1.6 times the
+    CPU time in some minutes as in others (docs/benchmarks.md, "Reading the figures"), so a row of a
+    real-time benchmark is read beside the probe of its minutes. Costs ~1 % of a core."""
+
+    def __init__(self, period_s: float = 0.5) -> None:
+        self.period_s = period_s
+        self.samples: list[float] = []
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def __enter__(self) -> SpeedProbe:
+        self._thread = threading.Thread(target=self._run, name="speed-probe", daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.period_s):
+            self.samples.append(probe_unit())
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+
+    def summary(self) -> dict[str, float | int | None]:
+        """probe_ms_p50 / _p90 (None before the first sample) and the number of samples."""
+        s = list(self.samples)
+        return {"probe_ms_p50": rnd(percentile(s, 50), 2), "probe_ms_p90": rnd(percentile(s, 90), 2),
+                "probe_samples": len(s)}
+
+
 class BusyLoad:
     """`n` pure-Python busy-loop processes (the 'loaded' condition); stopped on exit."""
 

@@ -29,7 +29,7 @@ from typing import Any
 
 from sim_server import ROBOTS_PER_PROCESS  # controllers a process, as the emulator's robots
 
-from .common import Emulator, Hub, long_circle, md_table, timed_run
+from .common import Emulator, Hub, SpeedProbe, long_circle, md_table, quiet_probe, timed_run
 
 SIZES = (1, 5, 10, 20, 30, 40, 50, 64, 80, 96, 128)  # 128: the emulator's limit (MAX_ROBOTS)
 QUICK_SIZES = (1, 3)
@@ -112,7 +112,7 @@ def _worker(urls: list[str], dur: float, endpoint: str, start: Any, setup: Any, 
 def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1,
           world_map: str | None = None) -> dict[str, Any]:
     workers = max(1, min(workers, n))
-    with Emulator(robots=n, world_map=world_map) as emu:
+    with Emulator(robots=n, world_map=world_map) as emu, SpeedProbe() as probe:
         before = hub.count() or 0
         if workers == 1:
             t_go: list[tuple[float, float | None, float | None]] = []  # (monotonic, emulator, hub CPU)
@@ -167,6 +167,8 @@ def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1,
         "ended_early": sum(len(sh.get("aborts", ())) for sh in shares),
         "aborted": dict(Counter(a.partition(":")[0] for sh in shares for a in sh.get("aborts", ()))),
         "aborted_examples": [a for sh in shares for a in sh.get("aborts", ())][:3],
+        # the host's speed in these minutes: the CPU time of a fixed unit of work (ms; higher = slower)
+        **probe.summary(),
     }
 
 
@@ -199,6 +201,7 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
     rows: list[dict[str, Any]] = []
     best = 0
     failures = 0
+    quiet = quiet_probe()  # the host's speed before anything starts (ms a probe unit)
     with Hub() as hub:
         session = hub.session()
         try:
@@ -215,23 +218,27 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
             session.close()
     return {"max_robots_no_miss": best, "duration_s": dur, "cores": os.cpu_count(), "per_n": rows,
             "sizes_tried": plan, "quick": quick, "workers": workers or "auto", "map": world_map,
-            "sonar_compiled": _compiled() if world_map else None}
+            "sonar_compiled": _compiled() if world_map else None, "probe_quiet_ms": round(quiet, 2)}
 
 
 def table(res: dict[str, Any]) -> str:
     hdr = ["N", "missed", "missed incl. first 1 s", "robots missing", "runs ended early", "late (all)",
            "period p99 dev ms (worst)", "SIP->cmd p99 ms (worst)", "controller CPU (cores)",
-           "emulator CPU (cores)", "hub CPU (cores)", "hub samples"]
+           "emulator CPU (cores)", "hub CPU (cores)", "hub samples", "host probe ms (p50)"]
     rows = [[r["robots"], r["missed"], r["missed_with_startup"], r["robots_missing"],
              r.get("ended_early"), r["late"],
              r["period_p99_dev_ms_worst"], r["sip_to_command_p99_ms_worst"], r["controller_cpu_share"],
              r["emulator_cpu_share"], r.get("hub_cpu_share"),
-             r["hub_received"]] for r in res["per_n"]]
+             r["hub_received"], r.get("probe_ms_p50")] for r in res["per_n"]]
     head = md_table(hdr, rows, "{:.3f}")
     if res.get("map"):
         how = "compiled" if res.get("sonar_compiled") else "in numpy, without the fast extra"
         head = (f"every robot in the map {res['map']} (sonar and contact in the emulator; the sonar "
                 f"{how}):\n\n" + head)
+    if res.get("probe_quiet_ms") is not None:
+        head += (f"\n\nhost probe: {res['probe_quiet_ms']:g} ms a unit of work on the quiet machine before "
+                 f"the first row; a row whose probe is well above that ran while the host was slower "
+                 f"(the same work took more CPU time: docs/benchmarks.md, \"Reading the figures\")")
     if res.get("quick"):
         tried = ", ".join(str(n) for n in res.get("sizes_tried") or [r["robots"] for r in res["per_n"]])
         return (head + f"\n\n--quick: only N = {tried}, {res['duration_s']:g} s each -- a check that the "
