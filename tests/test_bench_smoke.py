@@ -140,7 +140,10 @@ def test_fleet(capsys):
         assert row["cycles"] >= row["robots"] * 10 and not row["errors"]
         assert row["hub_received"] > row["cycles"] * 5  # every controller's telemetry reached the hub
         assert 0 <= row["missed"] <= row["missed_with_startup"]
+        # the host's speed while the row ran, beside it (1.5 s of tracking: a probe every 0.5 s)
+        assert row["probe_samples"] >= 2 and 0 < row["probe_ms_p50"] <= row["probe_ms_p90"]
     assert r["max_robots_no_miss"] in (0, 1, 2)
+    assert r["probe_quiet_ms"] > 0  # and the quiet machine's, before the first row
 
 
 @pytest.mark.slow
