@@ -268,7 +268,7 @@ def quiet_probe(units: int = 5) -> float:
 class SpeedProbe:
     """The host's speed while a benchmark runs: one probe unit every `period_s` in a thread of this
     process, timed by that thread's CPU clock (waiting for a core or the interpreter lock does not
-    count; a slower core does). On a shared virtual machine the same work takes up to 1.6 times the
+    count; a slower core does). On a shared virtual machine the same work takes up to 1.8 times the
     CPU time in some minutes as in others (docs/benchmarks.md, "Reading the figures"), so a row of a
     real-time benchmark is read beside the probe of its minutes. Costs ~1 % of a core."""
 
