@@ -15,6 +15,7 @@ from typing import Any, Protocol
 
 from patrolbot.params import RobotParams
 
+from . import fast_plant
 from .scenario import Scenario, check_scenario
 from .stage_body import run_until
 from .timing import SNAP_V, SNAP_W, stage_step
@@ -53,6 +54,7 @@ class Plant:
     """Rigid differential-drive body (7), two PI-driven wheels, truth and odometry kept apart."""
 
     driving_fast_path = True  # False: always the general loop (tests compare the two)
+    driving_compiled = True  # False: the driving loop interpreted even with numba (tests compare)
 
     def __init__(self, params: RobotParams, scenario: Scenario | None = None, seed: int = 0, *,
                  start: tuple[float, float, float] | None = None, contact: Any = None):
@@ -513,7 +515,13 @@ class Plant:
         """`_run` for the common case, written out without its other branches: motors on, velocity
         mode on both channels, no e-stop ramp, watchdog, slip, push, stall window or time-varying
         uncertainty in these steps. The same operations in the same order as the general loop, so
-        the same numbers to the last bit (tests/test_plant.py compares the two); a third faster."""
+        the same numbers to the last bit (tests/test_plant.py compares the two); a third faster.
+        With numba (the `fast` extra) the loop runs compiled (sim_server/fast_plant.py), the same
+        numbers again, some fifty times faster."""
+        kern = fast_plant.loaded() if self.driving_compiled else None
+        if kern is not None:
+            self._run_driving_compiled(kern, n)
+            return
         h = self.dt
         sc = self.scenario
         coul = sc.friction.coulomb_nm
@@ -646,6 +654,67 @@ class Plant:
             v = w = 0.0
             il = ir = 0.0
 
+        self.t = t
+        self.x, self.y, self.th = x, y, th
+        self.ox, self.oy, self.oth, self.os = ox, oy, oth, os_
+        self.enc_left, self.enc_right = encl, encr
+        self.v, self.w = v, w
+        self.truth_v, self.truth_w = vt, wt
+        self.sp_v, self.sp_w = sp_v, sp_w
+        self.int_left, self.int_right = il, ir
+        self.tq_left, self.tq_right = tql, tqr
+        self.sat_time_left, self.sat_time_right = satl, satr
+        self.stall_left, self.stall_right = satl > stall_t, satr > stall_t
+
+    def _run_driving_compiled(self, kern: Any, n: int) -> None:
+        """`_run_driving` through the compiled loop: it stops before a step an update falls on;
+        the update runs here, as in the interpreted loop, and the loop goes on from that step."""
+        sc = self.scenario
+        visc, coul = float(sc.friction.viscous_nm_s), float(sc.friction.coulomb_nm)
+        stall_t, stall_e = sc.drive.stall_time_s, sc.drive.stall_error_rad_s
+        l_nom, r_nom = self.l_nom, self.r_nom
+        inv_m = self._alpha * r_nom
+        inv_i = self._beta * r_nom / l_nom
+        stepped, us, mv, mw = self.stepped, self.update_s or 0.0, self.max_v, self.max_w
+        nxt = self._next_update - _UPDATE_EPS
+        ex_o, eth_o = self.odo_err
+        noisy = self.odo_noise is not None
+        tv, tw = self.target_v, self.target_w
+        acc_v, dec_v, acc_w, dec_w = self.acc_v, self.dec_v, self.acc_w, self.dec_w
+        # floats throughout (a whole number from a YAML file is an int): one compiled signature
+        fl = float
+        const = (fl(tv), fl(tw), bool(stepped), fl(acc_v), fl(dec_v), fl(acc_w), fl(dec_w),
+                 fl(self.r_left), fl(self.r_right), fl(self.l_true), fl(r_nom), fl(l_nom), fl(self.kp),
+                 fl(self.ki), fl(self.torque_limit), fl(stall_e), visc, coul, _COULOMB_SLOPE)
+        state = tuple(map(fl, (self.t, nxt, self.dt, self.x, self.y, self.th, self.ox, self.oy, self.oth,
+                               self.os, self.enc_left, self.enc_right, self.v, self.w, self.sp_v, self.sp_w,
+                               self.int_left, self.int_right, self.sat_time_left, self.sat_time_right,
+                               0.0, 0.0, 0.0, 0.0)))
+        tail = (bool(noisy), fl(ex_o), fl(eth_o), fl(inv_m), fl(inv_i))
+        resume = False
+        while True:
+            out = kern(int(n), resume, *state, *const, *tail)
+            n -= out[0]
+            t = out[1]
+            if n <= 0:
+                break
+            # an update is due at the step from t: as the interpreted loop does at its top
+            self._update(t)
+            nxt = self._next_update - _UPDATE_EPS
+            ex_o, eth_o = self.odo_err
+            tail = (bool(noisy), fl(ex_o), fl(eth_o), fl(inv_m), fl(inv_i))
+            sp_v, sp_w = out[13], out[14]
+            if stepped:
+                sp_v = stage_step(max(-mv, min(mv, tv)), sp_v, acc_v, dec_v, us, SNAP_V)
+                sp_w = stage_step(max(-mw, min(mw, tw)), sp_w, acc_w, dec_w, us, SNAP_W)
+            state = (t, fl(nxt), fl(self.dt), *out[2:13], fl(sp_v), fl(sp_w), *out[15:])
+            resume = True
+        (_, t, x, y, th, ox, oy, oth, os_, encl, encr, v, w, sp_v, sp_w, il, ir, satl, satr,
+         tql, tqr, vt, wt) = out
+        if (abs(v) < _REST and abs(w) < _REST and sp_v == 0.0 and sp_w == 0.0 and tv == 0.0
+                and tw == 0.0):
+            v = w = 0.0
+            il = ir = 0.0
         self.t = t
         self.x, self.y, self.th = x, y, th
         self.ox, self.oy, self.oth, self.os = ox, oy, oth, os_

@@ -15,6 +15,7 @@ from patrolbot.errors import UnavailableError, UsageError
 from patrolbot.params import RobotParams
 from patrolbot.world import World, WorldMap, fast
 
+from . import fast_plant
 from .emulator import RobotEmulator
 from .faults import link_factory_for
 from .listeners import Endpoint, LinkFactory, PtyEndpoint, RobotThread, TcpEndpoint
@@ -95,6 +96,10 @@ class EmulatorServer:
         wm = scenario_map(scenario, world_map)  # a malformed file: ConfigError naming file and line
         self.world: World | None = None if wm is None else World(wm)
         compiled = self.world is not None and self.world.compiled  # loaded now, not in a first SIP
+        if robots > 1 or self.world is not None or allow_lockstep:
+            # the compiled driving loop, where it pays (a fleet, a map, lockstep's pace): loaded
+            # now (numba's cache read, ~0.3 s, or a first compile), not in a robot's first drive
+            fast_plant.kernel()
         if (self.world is not None and not compiled and self.fleet_size >= LARGE_FLEET
                 and self.first_robot == 1):  # (once for a fleet over several processes)
             log.warning("%d robots in a map with the sonar cast in numpy (%s): each SIP costs about "
