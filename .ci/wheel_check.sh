@@ -97,6 +97,19 @@ t = rng.uniform(-np.pi, np.pi, 2000)
 rays = np.column_stack((rng.uniform(0, 60, 2000), rng.uniform(0, 40, 2000), np.cos(t), np.sin(t)))
 assert np.array_equal(a.cast(rays, 5.0).distance, b.cast(rays, 5.0).distance)
 print("fast: compiled cast equals numpy on", len(rays), "rays")
+from patrolbot.params import load_robot_params
+from sim_server import fast_plant
+from sim_server.plant import Plant
+assert fast_plant.kernel() is not None
+p, q = Plant(load_robot_params("patrolbot")), Plant(load_robot_params("patrolbot"))
+q.driving_compiled = False
+for pl in (p, q):
+    pl.motors_enabled = True
+    pl.set_velocity(0.6, 0.4)
+    for _ in range(30):
+        pl.advance(0.1)
+assert (p.x, p.y, p.th, p.v, p.w) == (q.x, q.y, q.th, q.v, q.w) and p.x > 1.0
+print("fast: the compiled driving loop equals the interpreted one")
 PY
     patrolbot foxglove-layout --out layout.json
     python -c 'import json; json.load(open("layout.json"))'
