@@ -108,7 +108,7 @@ for pl in (p, q):
     pl.set_velocity(0.6, 0.4)
     for _ in range(30):
         pl.advance(0.1)
-assert (p.x, p.y, p.th, p.v, p.w) == (q.x, q.y, q.th, q.v, q.w) and p.x > 1.0
+assert (p.x, p.y, p.th, p.v, p.w, p.os) == (q.x, q.y, q.th, q.v, q.w, q.os) and p.os > 1.0
 print("fast: the compiled driving loop equals the interpreted one")
 PY
     patrolbot foxglove-layout --out layout.json
