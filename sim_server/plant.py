@@ -649,22 +649,8 @@ class Plant:
             w += lt * (fr - fl) * inv_i * h
             t += h
 
-        if (abs(v) < _REST and abs(w) < _REST and sp_v == 0.0 and sp_w == 0.0 and tv == 0.0
-                and tw == 0.0):
-            v = w = 0.0
-            il = ir = 0.0
-
-        self.t = t
-        self.x, self.y, self.th = x, y, th
-        self.ox, self.oy, self.oth, self.os = ox, oy, oth, os_
-        self.enc_left, self.enc_right = encl, encr
-        self.v, self.w = v, w
-        self.truth_v, self.truth_w = vt, wt
-        self.sp_v, self.sp_w = sp_v, sp_w
-        self.int_left, self.int_right = il, ir
-        self.tq_left, self.tq_right = tql, tqr
-        self.sat_time_left, self.sat_time_right = satl, satr
-        self.stall_left, self.stall_right = satl > stall_t, satr > stall_t
+        self._end_drive(t, x, y, th, ox, oy, oth, os_, encl, encr, v, w, sp_v, sp_w, il, ir, satl, satr,
+                        tql, tqr, vt, wt, stall_t=stall_t)
 
     def _run_driving_compiled(self, kern: Any, n: int) -> None:
         """`_run_driving` through the compiled loop: it stops before a step an update falls on;
@@ -709,10 +695,15 @@ class Plant:
                 sp_w = stage_step(max(-mw, min(mw, tw)), sp_w, acc_w, dec_w, us, SNAP_W)
             state = (t, fl(nxt), fl(self.dt), *out[2:13], fl(sp_v), fl(sp_w), *out[15:])
             resume = True
-        (_, t, x, y, th, ox, oy, oth, os_, encl, encr, v, w, sp_v, sp_w, il, ir, satl, satr,
-         tql, tqr, vt, wt) = out
-        if (abs(v) < _REST and abs(w) < _REST and sp_v == 0.0 and sp_w == 0.0 and tv == 0.0
-                and tw == 0.0):
+        self._end_drive(*out[1:], stall_t=stall_t)
+
+    def _end_drive(self, t: float, x: float, y: float, th: float, ox: float, oy: float, oth: float,
+                   os_: float, encl: float, encr: float, v: float, w: float, sp_v: float, sp_w: float,
+                   il: float, ir: float, satl: float, satr: float, tql: float, tqr: float, vt: float,
+                   wt: float, *, stall_t: float) -> None:
+        """The driving loop's state after its steps (either loop), an idle robot snapped to rest."""
+        if (abs(v) < _REST and abs(w) < _REST and sp_v == 0.0 and sp_w == 0.0 and self.target_v == 0.0
+                and self.target_w == 0.0):
             v = w = 0.0
             il = ir = 0.0
         self.t = t
