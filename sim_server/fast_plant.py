@@ -4,12 +4,13 @@ Why: a robot's 100 ms between two SIPs is 50 integration steps of 2 ms, each som
 operations in the interpreter, about 0.2 ms of CPU a SIP; in an emulator of a large fleet that is
 a quarter of its CPU. The same loop compiled is a few microseconds.
 
-The numbers are the interpreted loop's, bit for bit: `steps()` below is the body of
-`Plant._run_driving` with the same operations in the same order (no fast-math, so no fused or
-reordered arithmetic; `math.cos`/`math.sin` are the C library's in both), stopping before a step
-that an update (a fresh odometry error, a stepped velocity) falls on, which Python handles before
-it calls again. tests/test_plant_fast.py compares the two on random states, and the pinned plant
-and lockstep tests run on it wherever numba is installed. Without numba, or with PATROLBOT_NUMBA=0,
+The numbers are the interpreted loop's, bit for bit: `steps()` below is `Plant._run_driving`'s
+loop, run as it is without numba and compiled with it (no fast-math, so no fused or reordered
+arithmetic; `math.cos`/`math.sin` are the C library's in both). It stops before a step that an
+update (a fresh odometry error, a stepped velocity) falls on, which the plant handles before it
+calls again. tests/test_plant.py compares it with the general loop, tests/test_plant_fast.py the
+compiled with the interpreted on random states, and the pinned plant and lockstep tests run on it
+wherever numba is installed. Without numba, or with PATROLBOT_NUMBA=0,
 the interpreted loop runs (`kernel()` is None); the switch is the world's (patrolbot.world.fast).
 A plant uses the loop once something has loaded it (`kernel()`: the emulator server does, for a
 fleet, a map or lockstep), never loading numba itself in the middle of a drive.

@@ -514,147 +514,15 @@ class Plant:
     def _run_driving(self, n: int) -> None:
         """`_run` for the common case, written out without its other branches: motors on, velocity
         mode on both channels, no e-stop ramp, watchdog, slip, push, stall window or time-varying
-        uncertainty in these steps. The same operations in the same order as the general loop, so
-        the same numbers to the last bit (tests/test_plant.py compares the two); a third faster.
-        With numba (the `fast` extra) the loop runs compiled (sim_server/fast_plant.py), the same
-        numbers again, some fifty times faster."""
-        kern = fast_plant.loaded() if self.driving_compiled else None
-        if kern is not None:
-            self._run_driving_compiled(kern, n)
-            return
-        h = self.dt
-        sc = self.scenario
-        coul = sc.friction.coulomb_nm
-        visc = sc.friction.viscous_nm_s
-        stall_t, stall_e = sc.drive.stall_time_s, sc.drive.stall_error_rad_s
-        kp, ki, lim = self.kp, self.ki, self.torque_limit
-        r_nom, l_nom = self.r_nom, self.l_nom
-        rl, rr, lt = self.r_left, self.r_right, self.l_true
-        t = self.t
-        x, y, th = self.x, self.y, self.th
-        ox, oy, oth, os_ = self.ox, self.oy, self.oth, self.os
-        encl, encr = self.enc_left, self.enc_right
-        v, w = self.v, self.w
-        sp_v, sp_w = self.sp_v, self.sp_w
-        il, ir = self.int_left, self.int_right
-        satl, satr = self.sat_time_left, self.sat_time_right
-        alpha, beta = self._alpha, self._beta
-        tv, tw = self.target_v, self.target_w
-        tql = tqr = 0.0
-        vt = wt = 0.0
-        acc_v, dec_v, acc_w, dec_w = self.acc_v, self.dec_v, self.acc_w, self.dec_w
-        two_l_nom, two_lt = 2.0 * l_nom, 2.0 * lt
-        inv_m = alpha * r_nom
-        inv_i = beta * r_nom / l_nom
-        cos, sin = math.cos, math.sin
-        stepped, us, mv, mw = self.stepped, self.update_s or 0.0, self.max_v, self.max_w
-        nxt = self._next_update - _UPDATE_EPS
-        ex_o, eth_o = self.odo_err
-        noisy = self.odo_noise is not None
+        uncertainty in these steps: `fast_plant.steps`, the same operations in the same order as the
+        general loop, so the same numbers to the last bit (tests/test_plant.py compares the two); a
+        third faster interpreted, and with numba (the `fast` extra) compiled, the same numbers again."""
+        kern = (fast_plant.loaded() if self.driving_compiled else None) or fast_plant.steps
+        self._drive(kern, n)
 
-        for _ in range(n):
-            wl = (v - lt * w) / rl
-            wr = (v + lt * w) / rr
-            if t >= nxt:
-                self._update(t)
-                nxt = self._next_update - _UPDATE_EPS
-                ex_o, eth_o = self.odo_err
-                if stepped:  # stepped at the start of an update, held through it
-                    sp_v = stage_step(max(-mv, min(mv, tv)), sp_v, acc_v, dec_v, us, SNAP_V)
-                    sp_w = stage_step(max(-mw, min(mw, tw)), sp_w, acc_w, dec_w, us, SNAP_W)
-            if not stepped:
-                if sp_v < tv:
-                    sp_v += (acc_v if sp_v >= 0.0 else dec_v) * h
-                    if sp_v > tv:
-                        sp_v = tv
-                elif sp_v > tv:
-                    sp_v -= (dec_v if sp_v > 0.0 else acc_v) * h
-                    if sp_v < tv:
-                        sp_v = tv
-                if sp_w < tw:
-                    sp_w += (acc_w if sp_w >= 0.0 else dec_w) * h
-                    if sp_w > tw:
-                        sp_w = tw
-                elif sp_w > tw:
-                    sp_w -= (dec_w if sp_w > 0.0 else acc_w) * h
-                    if sp_w < tw:
-                        sp_w = tw
-            el = (sp_v - l_nom * sp_w) / r_nom - wl
-            er = (sp_v + l_nom * sp_w) / r_nom - wr
-            nil = il + el * h
-            tql = kp * el + ki * nil
-            if tql > lim:
-                tql = lim
-                if el > 0.0:
-                    nil = il
-                satl = satl + h if abs(el) > stall_e else 0.0
-            elif tql < -lim:
-                tql = -lim
-                if el < 0.0:
-                    nil = il
-                satl = satl + h if abs(el) > stall_e else 0.0
-            else:
-                satl = 0.0
-            il = nil
-            nir = ir + er * h
-            tqr = kp * er + ki * nir
-            if tqr > lim:
-                tqr = lim
-                if er > 0.0:
-                    nir = ir
-                satr = satr + h if abs(er) > stall_e else 0.0
-            elif tqr < -lim:
-                tqr = -lim
-                if er < 0.0:
-                    nir = ir
-                satr = satr + h if abs(er) > stall_e else 0.0
-            else:
-                satr = 0.0
-            ir = nir
-
-            fl, fr = tql, tqr
-            if visc:
-                fl -= visc * wl
-                fr -= visc * wr
-            if coul:
-                fl -= coul * max(-1.0, min(1.0, wl * _COULOMB_SLOPE))
-                fr -= coul * max(-1.0, min(1.0, wr * _COULOMB_SLOPE))
-            fl /= rl
-            fr /= rr
-
-            dl = wl * rl
-            dr = wr * rr
-            el_m = wl * r_nom * h
-            er_m = wr * r_nom * h
-            encl += el_m
-            encr += er_m
-            ds = 0.5 * (el_m + er_m)
-            dth = (er_m - el_m) / two_l_nom
-            if noisy:  # the odometry's error of this update (Stage's random_each_update)
-                ds *= 1.0 + ex_o
-                dth *= 1.0 + eth_o
-            mid = oth + 0.5 * dth
-            ox += ds * cos(mid)
-            oy += ds * sin(mid)
-            oth += dth
-            os_ += ds
-            vt = 0.5 * (dl + dr)
-            wt = (dr - dl) / two_lt
-            mid = th + 0.5 * wt * h
-            x += vt * cos(mid) * h
-            y += vt * sin(mid) * h
-            th += wt * h
-
-            v += (fl + fr) * inv_m * h
-            w += lt * (fr - fl) * inv_i * h
-            t += h
-
-        self._end_drive(t, x, y, th, ox, oy, oth, os_, encl, encr, v, w, sp_v, sp_w, il, ir, satl, satr,
-                        tql, tqr, vt, wt, stall_t=stall_t)
-
-    def _run_driving_compiled(self, kern: Any, n: int) -> None:
-        """`_run_driving` through the compiled loop: it stops before a step an update falls on;
-        the update runs here, as in the interpreted loop, and the loop goes on from that step."""
+    def _drive(self, kern: Any, n: int) -> None:
+        """n steps of the driving loop `kern` (fast_plant.steps, interpreted or compiled): it stops
+        before a step an update falls on; the update runs here and the loop goes on from that step."""
         sc = self.scenario
         visc, coul = float(sc.friction.viscous_nm_s), float(sc.friction.coulomb_nm)
         stall_t, stall_e = sc.drive.stall_time_s, sc.drive.stall_error_rad_s
