@@ -144,6 +144,15 @@ def test_fleet(capsys):
         assert row["probe_samples"] >= 2 and 0 < row["probe_ms_p50"] <= row["probe_ms_p90"]
     assert r["max_robots_no_miss"] in (0, 1, 2)
     assert r["probe_quiet_ms"] > 0  # and the quiet machine's, before the first row
+    # the default priorities, read back from the processes: the emulator ahead (with root), the hub behind
+    import os
+
+    from patrolbot.bench.common import allowed_nice
+
+    pr, base = r["priorities"], os.getpriority(os.PRIO_PROCESS, 0)
+    assert pr["layout"] == "deploy" and pr["controllers"] == base
+    assert pr["hub"] == min(19, base + 10) and pr["emulator"] == base + allowed_nice(-5)
+    assert all(row["emulator_nice"] == pr["emulator"] for row in r["per_n"])
 
 
 @pytest.mark.slow
@@ -158,8 +167,11 @@ def test_fleet_in_the_building(capsys):
 
 @pytest.mark.slow
 def test_fleet_over_two_controller_processes(capsys):
-    r = _bench(capsys, "fleet", "--quick", "--json", "--sizes", "3", "--duration", "1.5", "--workers", "2")
+    r = _bench(capsys, "fleet", "--quick", "--json", "--sizes", "3", "--duration", "1.5", "--workers", "2",
+               "--priorities", "flat")
     row = r["per_n"][0]
+    pr = r["priorities"]
+    assert pr["layout"] == "flat" and pr["emulator"] == pr["controllers"] == pr["hub"]  # all alike
     assert r["workers"] == 2 and row["workers"] == 2 and row["robots"] == 3 and not row["errors"]
     assert row["cycles"] >= 30 and row["hub_received"] > row["cycles"] * 5  # both processes published
     assert row["controller_cpu_share"] > 0  # the workers' CPU, not this idle parent's
@@ -201,6 +213,9 @@ def test_bad_options_are_one_line_errors(capsys):
     assert main(["bench", "fleet", "--sizes", "129"]) == 2  # beyond the emulator's MAX_ROBOTS (128)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(e.startswith("patrolbot bench: error: ") for e in err)
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "fleet", "--priorities", "high"])
+    assert exc.value.code == 2 and "invalid choice: 'high'" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -302,3 +317,42 @@ def test_the_speed_probe_samples_a_fixed_unit_of_work_while_it_runs():
     time.sleep(0.15)
     assert len(probe.samples) == n  # and it samples nothing after
     assert SpeedProbe().summary() == {"probe_ms_p50": None, "probe_ms_p90": None, "probe_samples": 0}
+
+
+def test_a_niceness_below_zero_needs_root_and_goes_in_front_of_the_command(monkeypatch):
+    import os
+    import shutil
+
+    from patrolbot.bench import common
+
+    monkeypatch.setattr(os, "geteuid", lambda: 1000)
+    assert common.allowed_nice(-5) == 0 and common.allowed_nice(10) == 10 and common.allowed_nice(0) == 0
+    assert common.nice_prefix(-5) == []  # not allowed: the command runs as it is
+    monkeypatch.setattr(os, "geteuid", lambda: 0)
+    assert common.allowed_nice(-5) == -5
+    assert common.nice_prefix(0) == []
+    if shutil.which("nice") is not None:
+        assert common.nice_prefix(7) == ["nice", "-n", "7"]
+    monkeypatch.setattr(shutil, "which", lambda _name: None)
+    assert common.nice_prefix(7) == []  # no `nice` program: as it is
+
+
+def test_the_emulator_and_the_hub_run_at_their_niceness_in_every_thread():
+    import os
+    import shutil
+
+    from patrolbot.bench.common import Emulator, Hub, niceness
+
+    if shutil.which("nice") is None or not os.path.isdir("/proc/self/task"):
+        pytest.skip("needs the nice program and /proc")
+    base = os.getpriority(os.PRIO_PROCESS, 0)
+    with Hub(nice=7) as hub, Emulator(robots=2, nice=3) as emu:
+        assert hub.count() == 0 and len(emu.urls) == 2  # both work as before
+        assert hub.proc is not None and emu.proc is not None
+        assert niceness(hub.proc.pid) == min(19, base + 7) and niceness(emu.proc.pid) == min(19, base + 3)
+        # Linux keeps a niceness per thread: every one of the emulator's threads (its robots'
+        # threads, started after the niceness was set) runs at it, not only the main one
+        tids = [int(t) for t in os.listdir(f"/proc/{emu.proc.pid}/task")]
+        assert len(tids) >= 3
+        assert {os.getpriority(os.PRIO_PROCESS, t) for t in tids} == {min(19, base + 3)}
+    assert niceness(os.getpid()) == base  # this process is left as it was

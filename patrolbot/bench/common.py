@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -68,6 +69,32 @@ def free_port() -> int:
 
 def _python() -> list[str]:
     return [sys.executable]
+
+
+def allowed_nice(nice: int) -> int:
+    """The niceness this process may give a child: a value below 0 (a higher priority) needs
+    root (or CAP_SYS_NICE, which is not asked for here), so without it such a value becomes 0."""
+    if nice < 0 and (not hasattr(os, "geteuid") or os.geteuid() != 0):
+        return 0
+    return nice
+
+
+def nice_prefix(nice: int) -> list[str]:
+    """`nice -n N` in front of a command, so that the process and every thread and process it
+    starts run at niceness N (Linux counts it per thread, inherited at creation: it has to be set
+    before the program starts its threads); nothing when N is 0 or there is no `nice` program."""
+    nice = allowed_nice(nice)
+    if nice == 0 or shutil.which("nice") is None:
+        return []
+    return ["nice", "-n", str(nice)]
+
+
+def niceness(pid: int) -> int | None:
+    """A process's niceness (that of its main thread), None when it cannot be read."""
+    try:
+        return os.getpriority(os.PRIO_PROCESS, pid)
+    except (OSError, AttributeError):
+        return None
 
 
 def _stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 5.0) -> None:
@@ -141,11 +168,13 @@ class Emulator:
     """`patrolbot sim` as a separate process on 127.0.0.1 (ephemeral ports); `urls` after start."""
 
     def __init__(self, robots: int = 1, lockstep: bool = False, scenario: str = "nominal",
-                 world_map: str | None = None, extra: tuple[str, ...] = ()) -> None:
+                 world_map: str | None = None, extra: tuple[str, ...] = (), nice: int = 0) -> None:
         """`world_map`: a map name or file every robot lives in (None: no map); `extra`: more
-        `patrolbot sim` arguments (e.g. --start 0,-1.5,0)."""
+        `patrolbot sim` arguments (e.g. --start 0,-1.5,0); `nice`: the niceness its processes run
+        at (below 0 only with the right to: `allowed_nice`)."""
         self.robots, self.lockstep, self.scenario, self.extra = robots, lockstep, scenario, tuple(extra)
         self.world_map = world_map
+        self.nice = nice
         self.proc: subprocess.Popen | None = None
         self.urls: list[str] = []
 
@@ -156,7 +185,8 @@ class Emulator:
             cmd.append("--lockstep")
         if self.world_map is not None:
             cmd += ["--map", self.world_map]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        self.proc = subprocess.Popen([*nice_prefix(self.nice), *cmd], stdout=subprocess.PIPE,
+                                     stderr=subprocess.DEVNULL, text=True)
         deadline = time.monotonic() + START_TIMEOUT_S
         lines: list[str] = []
         reader = threading.Thread(target=lambda: lines.extend(
@@ -186,13 +216,15 @@ class Hub:
     It stands for the dashboard/recorder a deployment would have; the benchmarks connect to it.
     """
 
-    def __init__(self, keys: tuple[str, ...] = ()) -> None:
+    def __init__(self, keys: tuple[str, ...] = (), nice: int = 0) -> None:
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.keys = keys  # what the hub subscribes to (default patrolbot/**)
+        self.nice = nice  # the niceness it runs at (a dashboard may be made to yield to control)
         self.proc: subprocess.Popen | None = None
 
     def __enter__(self) -> Hub:
-        self.proc = subprocess.Popen([*_python(), "-m", "patrolbot.bench.hub", self.endpoint, *self.keys],
+        self.proc = subprocess.Popen([*nice_prefix(self.nice), *_python(), "-m", "patrolbot.bench.hub",
+                                      self.endpoint, *self.keys],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.DEVNULL, text=True)
         if self._ask("ready") is None:

@@ -15,6 +15,10 @@ With `--map` every robot lives in that map (`patrolbot sim --map`): its sonar in
 contact guard in its plant. `--map building` is the generated building of `bench world` (500 walls,
 60,000 scan points) with its RobotHome where the bench circle clears everything; every robot starts
 there (the robots do not see or touch each other).
+
+`--priorities deploy` (the default) runs the emulator's processes at niceness -5 (with root) and
+the hub's at +10, as a deployment would run the robots' own firmware and a dashboard (PRIORITIES);
+`flat` runs everything at the caller's niceness. The figures say which niceness each ran at.
 """
 
 from __future__ import annotations
@@ -29,7 +33,17 @@ from typing import Any
 
 from sim_server import ROBOTS_PER_PROCESS  # controllers a process, as the emulator's robots
 
-from .common import Emulator, Hub, SpeedProbe, long_circle, md_table, quiet_probe, timed_run
+from .common import (
+    Emulator,
+    Hub,
+    SpeedProbe,
+    allowed_nice,
+    long_circle,
+    md_table,
+    niceness,
+    quiet_probe,
+    timed_run,
+)
 
 SIZES = (1, 5, 10, 20, 30, 40, 50, 64, 80, 96, 128)  # 128: the emulator's limit (MAX_ROBOTS)
 QUICK_SIZES = (1, 3)
@@ -39,6 +53,12 @@ QUICK_S = 2.0
 WARMUP_CYCLES = 10  # the first second: every controller starting in the same 100 ms
 SETUP_AT_ONCE = 2
 START_S = 60.0  # all robots connected within this
+# The niceness of the fleet's processes. deploy (the default), as a deployment would run them: the
+# emulator ahead, since each robot's firmware runs on its own microcontroller and sends its SIPs on
+# time whatever the PC does (below 0 needs root: without it, 0); the controllers at the user's own;
+# the hub, which stands for a dashboard reading everything, behind: it yields to control and
+# catches up when the CPU is free (`hub samples` shows it still gets every one). flat: all alike.
+PRIORITIES = {"deploy": {"emulator": -5, "hub": 10}, "flat": {"emulator": 0, "hub": 0}}
 
 
 def _drive(urls: list[str], dur: float, session: Any, start: Any, setup: Any) -> dict[str, Any]:
@@ -110,9 +130,10 @@ def _worker(urls: list[str], dur: float, endpoint: str, start: Any, setup: Any, 
 
 
 def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1,
-          world_map: str | None = None) -> dict[str, Any]:
+          world_map: str | None = None, emulator_nice: int = 0) -> dict[str, Any]:
     workers = max(1, min(workers, n))
-    with Emulator(robots=n, world_map=world_map) as emu, SpeedProbe() as probe:
+    with Emulator(robots=n, world_map=world_map, nice=emulator_nice) as emu, SpeedProbe() as probe:
+        emu_nice = niceness(emu.proc.pid) if emu.proc is not None else None
         before = hub.count() or 0
         if workers == 1:
             t_go: list[tuple[float, float | None, float | None]] = []  # (monotonic, emulator, hub CPU)
@@ -160,7 +181,7 @@ def _step(n: int, dur: float, hub: Hub, session: Any, workers: int = 1,
         "controller_cpu_share": round(sum(sh["cpu_s"] for sh in shares) / wall, 3),
         "emulator_cpu_share": None if ecpu0 is None or ecpu1 is None else round((ecpu1 - ecpu0) / wall, 3),
         "hub_cpu_share": None if hcpu0 is None or hcpu1 is None else round((hcpu1 - hcpu0) / wall, 3),
-        "hub_received": received, "errors": errors[:3],
+        "hub_received": received, "errors": errors[:3], "emulator_nice": emu_nice,
         # where the misses fell (cycle index counted from each robot's start: all start together)
         "missed_at_cycles": sorted(k for t in timings for k in t["missed_at"]),
         # runs that ended early, by reason (each counts as a missed cycle)
@@ -183,7 +204,8 @@ def default_workers(n: int, cores: int, quick: bool = False) -> int:
 
 
 def run(quick: bool = False, duration: float | None = None, sizes: list[int] | None = None,
-        workers: int | None = None, world_map: str | None = None, **_: Any) -> dict[str, Any]:
+        workers: int | None = None, world_map: str | None = None, priorities: str = "deploy",
+        **_: Any) -> dict[str, Any]:
     if world_map == "building":
         import tempfile
 
@@ -192,9 +214,10 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
         with tempfile.TemporaryDirectory(prefix="patrolbot-fleet-") as tmp:
             path = os.path.join(tmp, "building.map")
             building_map_file(path)
-            res = run(quick, duration, sizes, workers, path)
+            res = run(quick, duration, sizes, workers, path, priorities)
         res["map"] = "building"
         return res
+    layout = PRIORITIES[priorities]
     dur = duration or (QUICK_S if quick else DEFAULT_S)
     cores = max(1, os.cpu_count() or 1)
     plan = list(sizes or (QUICK_SIZES if quick else SIZES))
@@ -202,11 +225,13 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
     best = 0
     failures = 0
     quiet = quiet_probe()  # the host's speed before anything starts (ms a probe unit)
-    with Hub() as hub:
+    with Hub(nice=layout["hub"]) as hub:
         session = hub.session()
+        hub_nice = niceness(hub.proc.pid) if hub.proc is not None else None
         try:
             for n in plan:
-                row = _step(n, dur, hub, session, workers or default_workers(n, cores, quick), world_map)
+                row = _step(n, dur, hub, session, workers or default_workers(n, cores, quick), world_map,
+                            layout["emulator"])
                 rows.append(row)
                 if row["missed"] == 0 and failures == 0:
                     best = n
@@ -218,7 +243,25 @@ def run(quick: bool = False, duration: float | None = None, sizes: list[int] | N
             session.close()
     return {"max_robots_no_miss": best, "duration_s": dur, "cores": os.cpu_count(), "per_n": rows,
             "sizes_tried": plan, "quick": quick, "workers": workers or "auto", "map": world_map,
-            "sonar_compiled": _compiled() if world_map else None, "probe_quiet_ms": round(quiet, 2)}
+            "sonar_compiled": _compiled() if world_map else None, "probe_quiet_ms": round(quiet, 2),
+            # asked for and as the processes ran (read back from them)
+            "priorities": {"layout": priorities, "asked": dict(layout),
+                           "emulator": rows[0].get("emulator_nice") if rows else None,
+                           "controllers": niceness(os.getpid()), "hub": hub_nice}}
+
+
+def _priorities_text(res: dict[str, Any]) -> str:
+    pr = res.get("priorities") or {}
+    if not pr:
+        return ""
+    text = (f"\n\npriorities ({pr['layout']}): niceness emulator {pr['emulator']}, controllers "
+            f"{pr['controllers']}, hub {pr['hub']}")
+    if pr["layout"] == "deploy":
+        text += " (the robots' firmware ahead, a dashboard behind; --priorities flat: all alike)"
+        asked = pr["asked"]["emulator"]
+        if pr["emulator"] is not None and asked != pr["emulator"] and allowed_nice(asked) != asked:
+            text += f"; the emulator's {asked} needs root"
+    return text
 
 
 def table(res: dict[str, Any]) -> str:
@@ -239,6 +282,7 @@ def table(res: dict[str, Any]) -> str:
         head += (f"\n\nhost probe: {res['probe_quiet_ms']:g} ms a unit of work on the quiet machine before "
                  f"the first row; a row whose probe is well above that ran while the host was slower "
                  f"(the same work took more CPU time: docs/benchmarks.md, \"Reading the figures\")")
+    head += _priorities_text(res)
     if res.get("quick"):
         tried = ", ".join(str(n) for n in res.get("sizes_tried") or [r["robots"] for r in res["per_n"]])
         return (head + f"\n\n--quick: only N = {tried}, {res['duration_s']:g} s each -- a check that the "

@@ -55,6 +55,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--map", metavar="NAME|FILE|building",
                    help="fleet: every robot in this map (a name under maps/, a .map file, or 'building': "
                         "the generated building of bench world, 500 walls and 60,000 scan points)")
+    p.add_argument("--priorities", choices=("deploy", "flat"),
+                   help="fleet: deploy (default) runs the emulator ahead of the controllers (below 0 "
+                        "with root) and the hub behind them, as a deployment would run the robots' "
+                        "firmware and a dashboard; flat runs them all alike")
     p.set_defaults(func=run)
 
 
@@ -88,6 +92,8 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
             opts["world_map"] = str(path)
         else:
             opts["world_map"] = "building"
+    if getattr(args, "priorities", None) is not None:
+        opts["priorities"] = args.priorities
     if args.repeats is not None:
         if not 1 <= args.repeats <= 50:
             raise UsageError(f"--repeats must be 1..50, got {args.repeats}")
