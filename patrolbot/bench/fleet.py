@@ -57,7 +57,7 @@ START_S = 60.0  # all robots connected within this
 # emulator ahead, since each robot's firmware runs on its own microcontroller and sends its SIPs on
 # time whatever the PC does (below 0 needs root: without it, 0); the controllers at the user's own;
 # the hub, which stands for a dashboard reading everything, behind: it yields to control and
-# catches up when the CPU is free (`hub samples` shows it still gets every one). flat: all alike.
+# catches up when the CPU is free (`hub samples`: what it got; a few may be dropped). flat: all alike.
 PRIORITIES = {"deploy": {"emulator": -5, "hub": 10}, "flat": {"emulator": 0, "hub": 0}}
 
 
