@@ -144,15 +144,12 @@ def test_fleet(capsys):
         assert row["probe_samples"] >= 2 and 0 < row["probe_ms_p50"] <= row["probe_ms_p90"]
     assert r["max_robots_no_miss"] in (0, 1, 2)
     assert r["probe_quiet_ms"] > 0  # and the quiet machine's, before the first row
-    # the default priorities, read back from the processes: the emulator ahead (with root), the hub behind
+    # the default priorities, read back from the processes: all alike, at this process's niceness
     import os
 
-    from patrolbot.bench.common import allowed_nice
-
     pr, base = r["priorities"], os.getpriority(os.PRIO_PROCESS, 0)
-    assert pr["layout"] == "deploy" and pr["controllers"] == base
-    assert pr["hub"] == min(19, base + 10) and pr["emulator"] == base + allowed_nice(-5)
-    assert all(row["emulator_nice"] == pr["emulator"] for row in r["per_n"])
+    assert pr["layout"] == "flat" and pr["emulator"] == pr["controllers"] == pr["hub"] == base
+    assert all(row["emulator_nice"] == base for row in r["per_n"])
 
 
 @pytest.mark.slow
@@ -168,10 +165,17 @@ def test_fleet_in_the_building(capsys):
 @pytest.mark.slow
 def test_fleet_over_two_controller_processes(capsys):
     r = _bench(capsys, "fleet", "--quick", "--json", "--sizes", "3", "--duration", "1.5", "--workers", "2",
-               "--priorities", "flat")
+               "--priorities", "deploy")
     row = r["per_n"][0]
-    pr = r["priorities"]
-    assert pr["layout"] == "flat" and pr["emulator"] == pr["controllers"] == pr["hub"]  # all alike
+    # deploy, read back from the processes: the emulator ahead (with root), the hub behind
+    import os
+
+    from patrolbot.bench.common import allowed_nice
+
+    pr, base = r["priorities"], os.getpriority(os.PRIO_PROCESS, 0)
+    assert pr["layout"] == "deploy" and pr["controllers"] == base
+    assert pr["hub"] == min(19, base + 10)
+    assert pr["emulator"] == row["emulator_nice"] == base + allowed_nice(-5)
     assert r["workers"] == 2 and row["workers"] == 2 and row["robots"] == 3 and not row["errors"]
     assert row["cycles"] >= 30 and row["hub_received"] > row["cycles"] * 5  # both processes published
     assert row["controller_cpu_share"] > 0  # the workers' CPU, not this idle parent's

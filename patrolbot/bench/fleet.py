@@ -16,9 +16,9 @@ contact guard in its plant. `--map building` is the generated building of `bench
 60,000 scan points) with its RobotHome where the bench circle clears everything; every robot starts
 there (the robots do not see or touch each other).
 
-`--priorities deploy` (the default) runs the emulator's processes at niceness -5 (with root) and
-the hub's at +10, as a deployment would run the robots' own firmware and a dashboard (PRIORITIES);
-`flat` runs everything at the caller's niceness. The figures say which niceness each ran at.
+`--priorities deploy` runs the emulator's processes at niceness -5 (with root) and the hub's at
++10, as a deployment may run the robots' own firmware and a dashboard (PRIORITIES); `flat` (the
+default) runs everything at the caller's niceness. The figures say which niceness each ran at.
 """
 
 from __future__ import annotations
@@ -53,11 +53,11 @@ QUICK_S = 2.0
 WARMUP_CYCLES = 10  # the first second: every controller starting in the same 100 ms
 SETUP_AT_ONCE = 2
 START_S = 60.0  # all robots connected within this
-# The niceness of the fleet's processes. deploy (the default), as a deployment would run them: the
-# emulator ahead, since each robot's firmware runs on its own microcontroller and sends its SIPs on
-# time whatever the PC does (below 0 needs root: without it, 0); the controllers at the user's own;
-# the hub, which stands for a dashboard reading everything, behind: it yields to control and
-# catches up when the CPU is free (`hub samples`: what it got; a few may be dropped). flat: all alike.
+# The niceness of the fleet's processes. flat (the default): all at the caller's. deploy, as a
+# deployment may run them: the emulator ahead, since each robot's firmware runs on its own
+# microcontroller and sends its SIPs on time whatever the PC does (below 0 needs root: without it,
+# 0); the controllers at the user's own; the hub, which stands for a dashboard reading everything,
+# behind: it yields to control, and when the CPU is short it loses samples (`hub samples`).
 PRIORITIES = {"deploy": {"emulator": -5, "hub": 10}, "flat": {"emulator": 0, "hub": 0}}
 
 
@@ -204,7 +204,7 @@ def default_workers(n: int, cores: int, quick: bool = False) -> int:
 
 
 def run(quick: bool = False, duration: float | None = None, sizes: list[int] | None = None,
-        workers: int | None = None, world_map: str | None = None, priorities: str = "deploy",
+        workers: int | None = None, world_map: str | None = None, priorities: str = "flat",
         **_: Any) -> dict[str, Any]:
     if world_map == "building":
         import tempfile
@@ -257,7 +257,7 @@ def _priorities_text(res: dict[str, Any]) -> str:
     text = (f"\n\npriorities ({pr['layout']}): niceness emulator {pr['emulator']}, controllers "
             f"{pr['controllers']}, hub {pr['hub']}")
     if pr["layout"] == "deploy":
-        text += " (the robots' firmware ahead, a dashboard behind; --priorities flat: all alike)"
+        text += " (the robots' firmware ahead, a dashboard behind; the default, flat: all alike)"
         asked = pr["asked"]["emulator"]
         if pr["emulator"] is not None and asked != pr["emulator"] and allowed_nice(asked) != asked:
             text += f"; the emulator's {asked} needs root"

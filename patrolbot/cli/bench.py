@@ -56,9 +56,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="fleet: every robot in this map (a name under maps/, a .map file, or 'building': "
                         "the generated building of bench world, 500 walls and 60,000 scan points)")
     p.add_argument("--priorities", choices=("deploy", "flat"),
-                   help="fleet: deploy (default) runs the emulator ahead of the controllers (below 0 "
-                        "with root) and the hub behind them, as a deployment would run the robots' "
-                        "firmware and a dashboard; flat runs them all alike")
+                   help="fleet: flat (default) runs the emulator, the controllers and the hub "
+                        "alike; deploy runs the emulator ahead of the controllers (below 0 with "
+                        "root) and the hub behind them, as a deployment may run the robots' "
+                        "firmware and a dashboard")
     p.set_defaults(func=run)
 
 
