@@ -276,7 +276,7 @@ def test_link_drop_driver_reconnects_with_backoff_and_reports_it(caplog):
 @pytest.mark.slow
 def test_crash_refuses_connections_then_restarts_on_the_same_port_in_power_on_state(caplog):
     caplog.set_level(logging.INFO, logger="patrolbot.robot")
-    server = start_emulator("nominal", ["faults.crash_at_s=1.2", "faults.restart_after_s=2.5"])
+    server = start_emulator("nominal", ["faults.crash_at_s=2.0", "faults.restart_after_s=2.5"])
     try:
         port = int(server.endpoints[0]["tcp"].rpartition(":")[2])
         robot = Robot(tcp_url(server), auto_reconnect=True, reconnect_initial_s=0.1, reconnect_max_s=0.4,
@@ -291,8 +291,17 @@ def test_crash_refuses_connections_then_restarts_on_the_same_port_in_power_on_st
                 for _ in range(40):
                     xs.append(robot.next_state(timeout=1.0).x)
             assert max(xs) > 0.1  # it had driven off
-            with pytest.raises(OSError):  # down: connection refused
+            # it was lost because the emulator crashed
+            assert wait_until(lambda: server.endpoint(0).link.stats.crashes == 1, timeout=2.0)
+            try:
                 socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                refused = False
+            except OSError:
+                refused = True
+            # down: connection refused. Accepted only by the restarted emulator, when this thread
+            # was kept off the CPU past the 2.5 s down time (seen with two test suites on 2 cores):
+            # it listens, then powers on (counted) in the same step
+            assert refused or wait_until(lambda: server.robot(0).stats.restarts == 1, timeout=2.0)
             st = robot.next_state(timeout=8.0)
             assert robot.health.reconnects == 1
             assert st.robot_time < 1.0  # the robot's clock restarted (power-on)
