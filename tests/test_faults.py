@@ -291,8 +291,10 @@ def test_crash_refuses_connections_then_restarts_on_the_same_port_in_power_on_st
                 for _ in range(40):
                     xs.append(robot.next_state(timeout=1.0).x)
             assert max(xs) > 0.1  # it had driven off
-            # it was lost because the emulator crashed
-            assert wait_until(lambda: server.endpoint(0).link.stats.crashes == 1, timeout=2.0)
+            # it was lost because the emulator crashed: its port closed (or already open again)
+            ep, emu = server.endpoint(0), server.robot(0)
+            assert wait_until(lambda: ep.link.stats.crashes == 1 and (ep.lsock is None or emu.stats.restarts),
+                              timeout=2.0)
             try:
                 socket.create_connection(("127.0.0.1", port), timeout=1).close()
                 refused = False
@@ -301,7 +303,7 @@ def test_crash_refuses_connections_then_restarts_on_the_same_port_in_power_on_st
             # down: connection refused. Accepted only by the restarted emulator, when this thread
             # was kept off the CPU past the 2.5 s down time (seen with two test suites on 2 cores):
             # it listens, then powers on (counted) in the same step
-            assert refused or wait_until(lambda: server.robot(0).stats.restarts == 1, timeout=2.0)
+            assert refused or wait_until(lambda: emu.stats.restarts == 1, timeout=2.0)
             st = robot.next_state(timeout=8.0)
             assert robot.health.reconnects == 1
             assert st.robot_time < 1.0  # the robot's clock restarted (power-on)
